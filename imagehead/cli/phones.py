@@ -1,0 +1,41 @@
+"""``imagehead phones``: the speech front end alone."""
+
+from pathlib import Path
+
+import click
+
+from ..speech import TIMING_SUFFIXES, is_timing_path, write_audio, write_timings
+from ._common import load_utterance, reports_errors, speech_options
+
+
+@click.command()
+@speech_options
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help=f"Timing file to write ({', '.join(TIMING_SUFFIXES)}); default: a table on stdout.")
+@click.option("--wav", type=click.Path(dir_okay=False), help="Also write the utterance's audio (.wav, .flac, .ogg).")
+@reports_errors
+def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav):
+    """Phones with times from TEXT, from --audio with --text, or from TIMINGS.
+
+    \b
+    Examples:
+      imagehead phones "the time is now quarter to ten" -o t.json --wav t.wav
+      imagehead phones --audio take1.wav --text "hello world" -o take1.TextGrid
+      imagehead phones take1.lab -o take1.csv
+    """
+    if output is not None and not is_timing_path(output):
+        raise click.UsageError(f"-o {output!r}: the suffix must be one of {', '.join(TIMING_SUFFIXES)}")
+    if wav is not None and Path(wav).suffix.lower() not in (".wav", ".flac", ".ogg"):
+        raise click.UsageError(f"--wav {wav!r}: the suffix must be .wav, .flac or .ogg")
+    utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet)
+    if wav is not None and utterance.audio is None:
+        raise click.UsageError("--wav: this utterance has no audio (a timing file without --audio)")
+    if output is None:
+        for phone, start, end in utterance:
+            click.echo(f"{start:9.4f} {end:9.4f} {phone}")
+    else:
+        write_timings(utterance, output)
+    if wav is not None:
+        write_audio(wav, utterance.audio, utterance.sr)
+    if output is not None:
+        click.echo(f"{len(utterance)} phones, {utterance.duration:.3f} s -> {output}", err=True)

@@ -1,0 +1,123 @@
+"""Speech front ends: text, recorded speech and timing files to an Utterance.
+
+Every front end returns the same record, an :class:`Utterance`, so nothing
+downstream knows which one ran:
+
+- :func:`utterance_from_text`: text to speech with espeak-ng (embedded) or
+  Festival (the system program), timed by the synthesizer itself;
+- :func:`utterance_from_audio`: a recording plus its transcript, timed by
+  forced alignment with pocketsphinx;
+- :func:`utterance_from_timings`: a phone-timing file (.segs, .lab, .TextGrid,
+  .csv, .json), optionally with the audio it describes.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from . import espeak, festival
+from .align import align
+from .audio import load_audio, write_audio
+from .phoneset import ALPHABETS, PAUSE, PHONES, SILENCE, Phone, ipa_to_phones, is_silence, normalize_phone, phone_info
+from .timings import TIMING_SUFFIXES, is_timing_path, read_timings, write_timings
+from .utterance import Utterance
+
+__all__ = [
+    "Utterance", "Phone", "PHONES", "SILENCE", "PAUSE", "ALPHABETS", "TTS_ENGINES",
+    "TIMING_SUFFIXES", "utterance_from_text", "utterance_from_audio",
+    "utterance_from_timings", "read_timings", "write_timings", "load_audio",
+    "write_audio", "normalize_phone", "ipa_to_phones", "phone_info", "is_silence",
+    "is_timing_path",
+]
+
+TTS_ENGINES = ("espeak", "festival")
+"""Text-to-speech engines :func:`utterance_from_text` accepts."""
+
+
+def utterance_from_text(text, *, tts="espeak", voice=None, rate=175):
+    """Synthesize speech for `text` and return its timed phones and audio.
+
+    Parameters
+    ----------
+    text : str
+        What to say; at least one letter or digit.
+    tts : {'espeak', 'festival'}
+        'espeak' is embedded (espeak-ng through espeakng-loader) and always
+        available; 'festival' needs the ``festival`` program.
+    voice : str, optional
+        espeak-ng voice or language (default 'en-us'), or Festival voice
+        (default: Festival's default).
+    rate : int
+        espeak-ng speaking rate in words per minute (Festival ignores it).
+
+    Returns
+    -------
+    Utterance
+
+    Raises
+    ------
+    InputError
+        Empty text, an unknown engine or voice.
+    MissingDependencyError
+        'festival' asked for but not installed.
+    """
+    if tts == "espeak":
+        return espeak.synthesize(text, voice=voice or "en-us", rate=rate)
+    if tts == "festival":
+        return festival.synthesize(text, voice=voice)
+    raise InputError(f"tts={tts!r} is not one of {', '.join(TTS_ENGINES)}")
+
+
+def utterance_from_audio(audio, text, *, sr=None):
+    """Time the phones of a recording by forced alignment to its transcript.
+
+    Parameters
+    ----------
+    audio : str, os.PathLike or (n_samples[, n_channels]) float ndarray
+        An audio file (any rate and channel layout; WAV, FLAC, OGG, MP3, or
+        anything ffmpeg decodes), or samples with `sr`.
+    text : str
+        The English transcript.
+    sr : int, optional
+        Sample rate, required when `audio` is an array.
+
+    Returns
+    -------
+    Utterance
+        Carries the original audio, not the aligner's 16 kHz copy.
+
+    Raises
+    ------
+    InputError
+        Unreadable, silent or non-audio files; a transcript with no words or
+        one that cannot be aligned.
+    """
+    if isinstance(audio, (str, Path)):
+        if sr is not None:
+            raise InputError("sr= is only for audio given as an array; a file carries its own rate")
+        samples, rate = load_audio(audio)
+        return align(samples, rate, text, source=repr(str(audio)))
+    if sr is None:
+        raise InputError("audio given as an array needs its sample rate: sr=...")
+    return align(np.asarray(audio), int(sr), text)
+
+
+def utterance_from_timings(path, *, audio=None, tier=None, alphabet="arpabet"):
+    """Read a phone-timing file, optionally attaching the audio it times.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        See :func:`read_timings` for the formats.
+    audio : str or os.PathLike, optional
+        The recording the timings describe.
+    tier, alphabet
+        See :func:`read_timings`.
+
+    Returns
+    -------
+    Utterance
+    """
+    samples, rate = load_audio(audio) if audio is not None else (None, None)
+    return read_timings(path, tier=tier, alphabet=alphabet, audio=samples, sr=rate)

@@ -1,0 +1,165 @@
+"""Forced alignment of recorded speech to its transcript with pocketsphinx.
+
+The pocketsphinx wheel bundles a US English acoustic model and the CMU
+pronouncing dictionary, so alignment runs offline with nothing but pip. Words
+the dictionary lacks are given espeak-ng's pronunciation, mapped onto the
+aligner's phones, so any English transcript aligns.
+"""
+
+import re
+import threading
+
+import numpy as np
+
+from ..errors import InputError, MissingDependencyError
+from . import espeak
+from .audio import check_not_silent, load_audio, resample, to_mono
+from .phoneset import PAUSE, SILENCE, normalize_phone
+from .utterance import Utterance
+
+__all__ = ["align", "align_file", "ALIGNER_SR"]
+
+ALIGNER_SR = 16000
+"""Sample rate in Hz the bundled acoustic model was trained on."""
+
+_FRAME_S = 0.01  # pocketsphinx's default frame rate is 100 frames per second
+
+# Our phones that the CMU phone set lacks, as the nearest CMU phones. The
+# glottal stop has no counterpart and is left out of the pronunciation.
+_TO_CMU = {"ax": ["AH"], "dx": ["T"], "ue": ["UW"], "oe": ["ER"], "x": ["HH"],
+           "gh": ["G"], "bh": ["B"], "ts": ["T", "S"], "pf": ["P", "F"], "q": []}
+
+_lock = threading.Lock()
+_decoder = {}
+
+
+def _get_decoder():
+    if "decoder" not in _decoder:
+        try:
+            from pocketsphinx import Decoder
+        except ImportError as exc:
+            raise MissingDependencyError(
+                "forced alignment needs the 'pocketsphinx' package: pip install pocketsphinx"
+            ) from exc
+        # No language model: alignment searches only the transcript's words.
+        _decoder["decoder"] = Decoder(samprate=ALIGNER_SR, bestpath=False, lm=None,
+                                      loglevel="FATAL")
+    return _decoder["decoder"]
+
+
+def transcript_words(text):
+    """Split a transcript into the lower-case words the aligner is given.
+
+    Punctuation goes; apostrophes inside words (``don't``) and digits stay.
+
+    Raises
+    ------
+    InputError
+        If the transcript has no words.
+    """
+    words = re.findall(r"[^\W_]+(?:'[^\W_]+)*", text.lower())
+    if not words:
+        raise InputError(f"transcript {text!r} has no words to align")
+    return words
+
+
+def _ensure_pronunciations(decoder, words):
+    """Add espeak-ng pronunciations for words the dictionary lacks."""
+    for word in dict.fromkeys(words):
+        if decoder.lookup_word(word) is not None:
+            continue
+        spoken = espeak.phonemize(word, voice="en-us")
+        cmu = [c for phones in spoken for p in phones
+               for c in _TO_CMU.get(p, [p.upper()])]
+        if not cmu:
+            raise InputError(f"cannot find a pronunciation for the word {word!r}")
+        decoder.add_word(word, " ".join(cmu), True)
+
+
+def align(audio, sr, text, *, source="audio"):
+    """Align speech to its transcript and return the timed phones.
+
+    Parameters
+    ----------
+    audio : (n_samples,) or (n_samples, n_channels) float ndarray
+        The recording, any rate and channel layout; it is mixed to mono and
+        resampled to 16 kHz for the aligner only.
+    sr : int
+        Its sample rate in Hz.
+    text : str
+        What is said, in English.
+    source : str
+        Name for messages.
+
+    Returns
+    -------
+    utterance : Utterance
+        Phones timed by the aligner (10 ms resolution), silence at both
+        ends, covering the whole recording, carrying the original audio.
+
+    Raises
+    ------
+    InputError
+        If the audio is silent or the transcript cannot be aligned to it.
+    """
+    audio = np.asarray(audio, dtype=np.float32)
+    if audio.ndim not in (1, 2) or audio.shape[0] == 0:
+        raise InputError(f"audio {source} must be (n_samples[, n_channels]) with samples, got {audio.shape}")
+    mono = to_mono(audio)
+    check_not_silent(mono, source=source)
+    words = transcript_words(text)
+    pcm = resample(mono, sr, ALIGNER_SR)
+    # Synthetic or edited audio has digital silence and no noise floor; the
+    # acoustic model was trained on recordings that always have one, and on
+    # such audio the search fails outright (measured: no alignment of
+    # espeak-ng's own speech without it; 1e-4 RMS noise still fails, 3e-4
+    # aligns). A fixed-seed Gaussian floor of 16 LSB RMS (about -66 dBFS)
+    # keeps it deterministic; real recordings are far noisier than that.
+    dither = np.random.default_rng(0).normal(0.0, 16.0, pcm.shape[0])
+    pcm = np.clip(np.round(pcm * 32767.0) + dither, -32768, 32767).astype("<i2").tobytes()
+    with _lock:
+        decoder = _get_decoder()
+        _ensure_pronunciations(decoder, words)
+        decoder.set_align_text(" ".join(words))
+        decoder.start_utt()
+        decoder.process_raw(pcm, full_utt=True)
+        decoder.end_utt()
+        failure = InputError(
+            f"cannot align the transcript to {source}: the words {' '.join(words)!r} do not fit "
+            f"the {mono.shape[0] / sr:.2f} s of speech (wrong transcript or wrong file?)"
+        )
+        if decoder.hyp() is None:
+            raise failure
+        try:
+            decoder.set_alignment()
+        except RuntimeError:
+            raise failure from None
+        decoder.start_utt()
+        decoder.process_raw(pcm, full_utt=True)
+        decoder.end_utt()
+        alignment = decoder.get_alignment()
+        segments = []
+        for word in alignment:
+            for phone in word:
+                segments.append((phone.name, phone.start, phone.start + phone.duration))
+    if not segments:
+        raise failure
+    duration = mono.shape[0] / sr
+    result = []
+    for name, first, last in segments:
+        phone = PAUSE if name == "SIL" else normalize_phone(name, source="pocketsphinx")
+        start, end = first * _FRAME_S, min(last * _FRAME_S, duration)
+        if end > start:
+            result.append((phone, start, end))
+    # The recording's tail after the last aligned frame is silence too.
+    if result[-1][2] < duration:
+        result.append((SILENCE, result[-1][2], duration))
+    elif result[-1][0] == PAUSE:
+        result[-1] = (SILENCE, *result[-1][1:])
+    return Utterance.from_segments(result, audio=audio, sr=sr, source=source)
+
+
+def align_file(path, text):
+    """Align an audio file to its transcript; see :func:`align`."""
+    audio, sr = load_audio(path)
+    return align(audio, sr, text, source=repr(str(path)))

@@ -1,0 +1,354 @@
+"""Phone-timing files: Festival .segs, HTK/HTS .lab, Praat TextGrid, CSV, JSON.
+
+Each format has a reader that returns ``(label, start, end)`` rows from the
+file's text and a writer that formats an Utterance. :func:`read_timings` and
+:func:`write_timings` pick the format by suffix. Reading maps every label onto
+imagehead's phone set (see :mod:`imagehead.speech.phoneset`); a label no map
+knows is an error naming the label, the file and the line.
+
+Formats
+-------
+``.segs``
+    Festival's ``utt.save.segs`` output (ESPS xlabel): header lines up to a
+    line ``#``, then one ``end colour label`` line per phone; each phone
+    starts where the previous ends.
+``.lab``
+    HTK/HTS label files: ``start end label`` per line in 100 ns units. HTS
+    full-context labels (``x^sil-hh+ax=l@...``) give their centre phone.
+    Lines with decimal times are read as seconds (Audacity/wavesurfer
+    labels). Written in 100 ns units, so times round to 0.1 us.
+``.TextGrid``
+    Praat TextGrid, long or short text form, UTF-8 or UTF-16. The phone tier
+    is chosen by name (``tier=``), else the tier called phones/phone/
+    segments, else the only interval tier. Empty intervals are silence.
+``.csv``
+    Header ``phone,start,end`` (seconds), one row per phone.
+``.json``
+    ``{"phones": [{"phone": "sil", "start": 0.0, "end": 0.12}, ...]}``; a
+    bare list of such objects is accepted too.
+"""
+
+import csv
+import io
+import json
+import math
+import re
+from pathlib import Path
+
+from .._io import atomic_path, write_text_atomic
+from ..errors import InputError
+from .phoneset import PAUSE, SILENCE, normalize_phone
+from .utterance import Utterance
+
+__all__ = ["read_timings", "write_timings", "TIMING_SUFFIXES", "is_timing_path"]
+
+_HTK_UNIT = 1e-7
+_TIER_NAMES = ("phones", "phone", "segments", "segment", "phonemes", "phoneme")
+
+
+def _decode(data, path):
+    """Decode a timing file: UTF-8 (BOM allowed), or UTF-16 with its BOM."""
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        try:
+            return data.decode("utf-16")
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: invalid UTF-16 at byte {exc.start}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (bad byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+
+
+def _number(text, path, line, what):
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"{path}, line {line}: {what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{path}, line {line}: {what} {text!r} is not a finite number")
+    return value
+
+
+# --- Festival .segs ---------------------------------------------------------
+
+def _read_segs(text, path):
+    lines = text.splitlines()
+    body_start = next((i + 1 for i, line in enumerate(lines) if line.strip() == "#"), 0)
+    rows, start = [], 0.0
+    for number, line in enumerate(lines[body_start:], start=body_start + 1):
+        fields = line.split(None, 2)
+        if not fields:
+            continue
+        if len(fields) != 3:
+            raise InputError(f"{path}, line {number}: expected 'end colour label', got {line.strip()!r}")
+        end = _number(fields[0], path, number, "end time")
+        rows.append((fields[2].strip(), start, end, number))
+        start = end
+    return rows
+
+
+def _write_segs(utterance, alphabet_out):
+    out = ["#"]
+    for phone, _, end in utterance:
+        out.append(f"{end!r} 100 {alphabet_out(phone)}")
+    return "\n".join(out) + "\n"
+
+
+# --- HTK / HTS .lab -----------------------------------------------------------
+
+_HTS_CENTRE = re.compile(r"^[^-]*-([^+]+)\+")
+
+
+def _read_lab(text, path):
+    rows = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        fields = line.split()
+        if not fields or fields[0] == "#" or line.strip() == ".":
+            continue
+        if len(fields) < 3:
+            raise InputError(f"{path}, line {number}: expected 'start end label', got {line.strip()!r}")
+        start = _number(fields[0], path, number, "start time")
+        end = _number(fields[1], path, number, "end time")
+        if re.fullmatch(r"[+-]?\d+", fields[0]) and re.fullmatch(r"[+-]?\d+", fields[1]):
+            start, end = int(fields[0]) * _HTK_UNIT, int(fields[1]) * _HTK_UNIT
+        label = fields[2]
+        centre = _HTS_CENTRE.match(label)
+        rows.append((centre.group(1) if centre else label, start, end, number))
+    return rows
+
+
+def _write_lab(utterance, alphabet_out):
+    return "".join(f"{round(a / _HTK_UNIT)} {round(b / _HTK_UNIT)} {alphabet_out(p)}\n"
+                   for p, a, b in utterance)
+
+
+# --- Praat TextGrid -----------------------------------------------------------
+
+def _read_textgrid(text, path, tier=None):
+    from praatio.utilities import textgrid_io
+
+    try:
+        parsed = textgrid_io.parseTextgridStr(text, includeEmptyIntervals=False)
+        tiers = [(t["name"], t["class"], t["entries"]) for t in parsed["tiers"]]
+    # praatio's regex parser reports malformed text through whatever the
+    # failing step raises; all of these mean "not a valid TextGrid".
+    except (ValueError, IndexError, KeyError, AttributeError, TypeError) as exc:
+        raise InputError(f"{path}: not a valid Praat TextGrid ({type(exc).__name__}: {exc})") from None
+    intervals = [(name, entries) for name, kind, entries in tiers if kind == "IntervalTier"]
+    names = [name for name, _ in intervals]
+    if tier is not None:
+        chosen = [entries for name, entries in intervals if name == tier]
+        if not chosen:
+            raise InputError(f"{path}: no interval tier named {tier!r}; tiers: {', '.join(map(repr, names)) or 'none'}")
+    else:
+        chosen = [entries for name, entries in intervals if name.lower() in _TIER_NAMES]
+        if not chosen and len(intervals) == 1:
+            chosen = [intervals[0][1]]
+        if not chosen:
+            raise InputError(
+                f"{path}: cannot tell which tier holds the phones; pick one with --tier "
+                f"(interval tiers: {', '.join(map(repr, names)) or 'none'})"
+            )
+    rows = []
+    for index, (start, end, label) in enumerate(chosen[0], start=1):
+        if not label.strip():
+            continue  # an empty interval is a gap, which reads as silence
+        rows.append((label.strip(), float(start), float(end), f"interval {index}"))
+    return rows
+
+
+def _write_textgrid(utterance, alphabet_out, path):
+    from praatio import textgrid
+    from praatio.utilities.constants import Interval
+
+    end = float(utterance.bounds[-1])
+    tier = textgrid.IntervalTier(
+        "phones", [Interval(a, b, alphabet_out(p)) for p, a, b in utterance], 0.0, end)
+    grid = textgrid.Textgrid()
+    grid.addTier(tier)
+    with atomic_path(path) as tmp:
+        grid.save(str(tmp), format="long_textgrid", includeBlankSpaces=True, reportingMode="error")
+
+
+# --- CSV and JSON -------------------------------------------------------------
+
+def _read_csv(text, path):
+    reader = csv.reader(io.StringIO(text))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise InputError(f"{path}: empty CSV file") from None
+    except csv.Error as exc:
+        raise InputError(f"{path}: malformed CSV ({exc})") from None
+    columns = [h.strip().lower() for h in header]
+    missing = [c for c in ("phone", "start", "end") if c not in columns]
+    if missing:
+        raise InputError(f"{path}: the CSV header must name columns phone,start,end; missing {', '.join(missing)}")
+    ip, i_start, i_end = (columns.index(c) for c in ("phone", "start", "end"))
+    rows = []
+    try:
+        for record in reader:
+            number = reader.line_num
+            if not any(field.strip() for field in record):
+                continue
+            if len(record) < len(columns):
+                raise InputError(f"{path}, line {number}: expected {len(columns)} fields, got {len(record)}")
+            rows.append((record[ip].strip(), _number(record[i_start], path, number, "start"),
+                         _number(record[i_end], path, number, "end"), number))
+    except csv.Error as exc:
+        raise InputError(f"{path}: malformed CSV ({exc})") from None
+    return rows
+
+
+def _write_csv(utterance, alphabet_out):
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["phone", "start", "end"])
+    for p, a, b in utterance:
+        writer.writerow([alphabet_out(p), repr(a), repr(b)])
+    return buffer.getvalue()
+
+
+def _read_json(text, path):
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc})") from None
+    entries = data.get("phones") if isinstance(data, dict) else data
+    if not isinstance(entries, list):
+        raise InputError(f"{path}: expected a list of phones or an object with a 'phones' list")
+    rows = []
+    for index, entry in enumerate(entries, start=1):
+        if not isinstance(entry, dict) or not {"phone", "start", "end"} <= entry.keys():
+            raise InputError(f"{path}: phone {index} must be an object with phone, start and end")
+        phone, start, end = entry["phone"], entry["start"], entry["end"]
+        if not isinstance(phone, str):
+            raise InputError(f"{path}: phone {index}: 'phone' must be a string, got {phone!r}")
+        times = []
+        for name, value in (("start", start), ("end", end)):
+            try:
+                ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            except OverflowError:  # an integer too large for a float
+                ok = False
+            if not ok:
+                raise InputError(f"{path}: phone {index}: '{name}' must be a finite number, got {value!r}")
+            times.append(float(value))
+        rows.append((phone, *times, f"phone {index}"))
+    return rows
+
+
+def _write_json(utterance, alphabet_out):
+    data = {
+        "format": "imagehead-phones",
+        "version": 1,
+        "duration": utterance.duration,
+        "phones": [{"phone": alphabet_out(p), "start": a, "end": b} for p, a, b in utterance],
+    }
+    return json.dumps(data, indent=1) + "\n"
+
+
+_READERS = {".segs": _read_segs, ".lab": _read_lab, ".textgrid": _read_textgrid,
+            ".csv": _read_csv, ".json": _read_json}
+_WRITERS = {".segs": _write_segs, ".lab": _write_lab, ".textgrid": _write_textgrid,
+            ".csv": _write_csv, ".json": _write_json}
+TIMING_SUFFIXES = (".segs", ".lab", ".TextGrid", ".csv", ".json")
+"""File suffixes of the timing formats (matched case-insensitively)."""
+
+
+def is_timing_path(path):
+    """Return whether `path` has the suffix of a timing format."""
+    return Path(str(path)).suffix.lower() in _READERS
+
+
+def _suffix(path, table, verb):
+    suffix = Path(path).suffix.lower()
+    if suffix not in table:
+        raise InputError(
+            f"cannot {verb} phone timings as {Path(path).name!r}: the suffix must be one of "
+            f"{', '.join(TIMING_SUFFIXES)}"
+        )
+    return suffix
+
+
+def read_timings(path, *, tier=None, alphabet="arpabet", audio=None, sr=None):
+    """Read a phone-timing file into an Utterance.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.segs``, ``.lab``, ``.TextGrid``, ``.csv`` or ``.json`` file.
+    tier : str, optional
+        TextGrid only: the name of the phone tier.
+    alphabet : {'arpabet', 'mrpa', 'ipa'}
+        The labels' alphabet; 'arpabet' also takes imagehead's own names,
+        CMU stress digits, Festival's US set and HTK/HTS silences.
+    audio, sr : optional
+        Audio to attach to the Utterance (see :class:`Utterance`).
+
+    Returns
+    -------
+    utterance : Utterance
+        Gaps between phones become silence.
+
+    Raises
+    ------
+    InputError
+        For a missing file, an unknown suffix, text that is not UTF-8, a
+        malformed line, an unknown label, or times that are negative, not
+        numbers, zero-length, out of order or overlapping.
+    """
+    path = Path(path)
+    suffix = _suffix(path, _READERS, "read")
+    name = str(path)
+    if tier is not None and suffix != ".textgrid":
+        raise InputError(f"--tier only applies to TextGrid files, not {path.name!r}")
+    try:
+        text = _decode(path.read_bytes(), name)
+    except FileNotFoundError:
+        raise InputError(f"timing file {name!r} does not exist") from None
+    except IsADirectoryError:
+        raise InputError(f"timing file {name!r} is a directory") from None
+    except PermissionError:
+        raise InputError(f"timing file {name!r} cannot be read (permission denied)") from None
+    rows = _read_textgrid(text, name, tier) if suffix == ".textgrid" else _READERS[suffix](text, name)
+    if not rows:
+        raise InputError(f"{name}: no phones found")
+    segments = []
+    for label, start, end, where in rows:
+        location = f"{name}, line {where}" if isinstance(where, int) else f"{name}, {where}"
+        segments.append((normalize_phone(label, alphabet=alphabet, source=location), start, end))
+    return Utterance.from_segments(segments, audio=audio, sr=sr, source=name)
+
+
+def _output_symbol(alphabet):
+    if alphabet == "festival":
+        return lambda p: "pau" if p in (SILENCE, PAUSE) else p
+    if alphabet == "arpabet":
+        return lambda p: p
+    raise InputError(f"alphabet={alphabet!r} must be 'arpabet' or 'festival' for writing")
+
+
+def write_timings(utterance, path, *, alphabet="arpabet"):
+    """Write an Utterance's phones as a timing file, atomically.
+
+    Parameters
+    ----------
+    utterance : Utterance
+    path : str or os.PathLike
+        The suffix picks the format (see the module docstring).
+    alphabet : {'arpabet', 'festival'}
+        Symbols to write: imagehead's own (ARPAbet with 'sil'/'sp'), which
+        read back exactly, or Festival's, whose one silence 'pau' stands for
+        both (so 'sp' reads back as 'sil').
+
+    Raises
+    ------
+    InputError
+        For an unknown suffix.
+    """
+    suffix = _suffix(path, _WRITERS, "write")
+    symbol = _output_symbol(alphabet)
+    if suffix == ".textgrid":
+        _write_textgrid(utterance, symbol, Path(path))
+    else:
+        write_text_atomic(path, _WRITERS[suffix](utterance, symbol))

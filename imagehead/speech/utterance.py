@@ -1,0 +1,194 @@
+"""The Utterance: what every speech front end produces."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from .phoneset import PAUSE, PHONES, SILENCE
+
+__all__ = ["Utterance"]
+
+
+@dataclass(frozen=True, eq=False)
+class Utterance:
+    """Phones with times, and the audio they were spoken in when there is one.
+
+    The phones tile the time line: phone ``i`` lasts from ``bounds[i]`` to
+    ``bounds[i + 1]``, so an Utterance is ordered and contiguous by
+    construction. Gaps in a source (a timing file that skips time) become
+    silence when the source is read.
+
+    Parameters
+    ----------
+    phones : sequence of str
+        Phone names of imagehead's set (:data:`imagehead.speech.PHONES`).
+    bounds : (len(phones) + 1,) float array_like
+        Phone boundaries in seconds: finite, non-negative, strictly increasing.
+    audio : (n_samples,) or (n_samples, n_channels) float32 ndarray, optional
+        The speech, as recorded or synthesized (not resampled).
+    sr : int, optional
+        Sample rate of `audio` in Hz; required when `audio` is given.
+    source : str, optional
+        Where the utterance came from, used in messages.
+
+    Raises
+    ------
+    InputError
+        If the phones or times are malformed.
+    """
+
+    phones: tuple
+    bounds: np.ndarray
+    audio: np.ndarray | None = None
+    sr: int | None = None
+    source: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        phones = tuple(self.phones)
+        bounds = np.array(self.bounds, dtype=np.float64)
+        where = f" in {self.source}" if self.source else ""
+        if len(phones) == 0:
+            raise InputError(f"utterance{where} has no phones")
+        if bounds.shape != (len(phones) + 1,):
+            raise InputError(
+                f"utterance{where}: bounds has shape {bounds.shape}, expected "
+                f"({len(phones) + 1},) for {len(phones)} phones"
+            )
+        for name in phones:
+            if name not in PHONES:
+                raise InputError(f"utterance{where}: {name!r} is not a phone of imagehead's set")
+        if not np.all(np.isfinite(bounds)):
+            raise InputError(f"utterance{where}: times must be finite, got {bounds[~np.isfinite(bounds)][0]}")
+        if bounds[0] < 0:
+            raise InputError(f"utterance{where}: times must be non-negative, got {bounds[0]}")
+        steps = np.diff(bounds)
+        if np.any(steps <= 0):
+            i = int(np.argmax(steps <= 0))
+            raise InputError(
+                f"utterance{where}: phone {i} ({phones[i]!r}) runs from {bounds[i]:g} s "
+                f"to {bounds[i + 1]:g} s; every phone must have a positive duration"
+            )
+        bounds.flags.writeable = False
+        audio = self.audio
+        if audio is not None:
+            audio = np.asarray(audio, dtype=np.float32)
+            if audio.ndim not in (1, 2) or audio.shape[0] == 0:
+                raise InputError(f"utterance{where}: audio must be (n_samples[, n_channels]), got {audio.shape}")
+            if self.sr is None or int(self.sr) <= 0:
+                raise InputError(f"utterance{where}: audio needs a positive sample rate, got sr={self.sr}")
+            audio.flags.writeable = False
+        object.__setattr__(self, "phones", phones)
+        object.__setattr__(self, "bounds", bounds)
+        object.__setattr__(self, "audio", audio)
+        if self.sr is not None:
+            object.__setattr__(self, "sr", int(self.sr))
+
+    @property
+    def starts(self):
+        """(n_phones,) float ndarray: start time of each phone in seconds."""
+        return self.bounds[:-1]
+
+    @property
+    def ends(self):
+        """(n_phones,) float ndarray: end time of each phone in seconds."""
+        return self.bounds[1:]
+
+    @property
+    def centres(self):
+        """(n_phones,) float ndarray: mid-point of each phone in seconds."""
+        return 0.5 * (self.bounds[:-1] + self.bounds[1:])
+
+    @property
+    def duration(self):
+        """float: seconds from time 0 to the later of the last phone's end and the audio's end."""
+        end = float(self.bounds[-1])
+        if self.audio is not None:
+            end = max(end, self.audio.shape[0] / self.sr)
+        return end
+
+    def __len__(self):
+        return len(self.phones)
+
+    def __iter__(self):
+        """Iterate over ``(phone, start, end)`` triples."""
+        return zip(self.phones, self.starts.tolist(), self.ends.tolist(), strict=True)
+
+    def __eq__(self, other):
+        if not isinstance(other, Utterance):
+            return NotImplemented
+        same_audio = (self.audio is None and other.audio is None) or (
+            self.audio is not None and other.audio is not None
+            and self.sr == other.sr and np.array_equal(self.audio, other.audio)
+        )
+        return (self.phones == other.phones
+                and np.array_equal(self.bounds, other.bounds) and same_audio)
+
+    __hash__ = None
+
+    def __repr__(self):
+        audio = "no audio" if self.audio is None else f"{self.audio.shape[0] / self.sr:.3f} s audio at {self.sr} Hz"
+        return f"<Utterance: {len(self.phones)} phones, {self.bounds[0]:.3f}-{self.bounds[-1]:.3f} s, {audio}>"
+
+    @classmethod
+    def from_segments(cls, segments, *, audio=None, sr=None, source=None):
+        """Build an Utterance from ``(phone, start, end)`` segments.
+
+        Segments must be in time order and must not overlap. A gap between
+        consecutive segments (and before the first, when it starts after 0)
+        becomes silence; consecutive silences merge into one.
+
+        Parameters
+        ----------
+        segments : iterable of (str, float, float)
+            Phone names of imagehead's set with start and end in seconds.
+        audio, sr, source
+            As for :class:`Utterance`.
+
+        Raises
+        ------
+        InputError
+            If a time is not finite, negative, out of order, or a segment
+            overlaps the one before it.
+        """
+        where = f" in {source}" if source else ""
+        phones, bounds = [], []
+        for i, (phone, start, end) in enumerate(segments):
+            start, end = float(start), float(end)
+            if not (np.isfinite(start) and np.isfinite(end)):
+                raise InputError(f"segment {i + 1} ({phone!r}){where} has a time that is not a number: {start}, {end}")
+            if start < 0:
+                raise InputError(f"segment {i + 1} ({phone!r}){where} starts at a negative time, {start:g} s")
+            if end <= start:
+                raise InputError(
+                    f"segment {i + 1} ({phone!r}){where} ends at {end:g} s, not after its start "
+                    f"{start:g} s"
+                )
+            previous_end = bounds[-1] if bounds else 0.0
+            if start < previous_end - 1e-9:
+                raise InputError(
+                    f"segment {i + 1} ({phone!r}){where} starts at {start:g} s, before the previous "
+                    f"segment ends at {previous_end:g} s (overlapping or out of order)"
+                )
+            if start > previous_end + 1e-9:
+                _append(phones, bounds, SILENCE if not phones else PAUSE, previous_end, start)
+            _append(phones, bounds, phone, max(start, previous_end), end)
+        if not phones:
+            raise InputError(f"no phones{where}")
+        if phones[0] == PAUSE:
+            phones[0] = SILENCE
+        return cls(tuple(phones), bounds, audio=audio, sr=sr, source=source)
+
+
+def _append(phones, bounds, phone, start, end):
+    """Add a segment to growing (phones, bounds) lists, merging adjacent silences."""
+    silent = {SILENCE, PAUSE}
+    if not bounds:
+        bounds.append(start)
+    if phones and phone in silent and phones[-1] in silent:
+        bounds[-1] = end
+        if phone == SILENCE:
+            phones[-1] = SILENCE
+        return
+    phones.append(phone)
+    bounds.append(end)
