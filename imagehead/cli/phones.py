@@ -15,7 +15,7 @@ from ._common import load_utterance, reports_errors, speech_options
 @click.option("--wav", type=click.Path(dir_okay=False), help="Also write the utterance's audio (.wav, .flac, .ogg).")
 @reports_errors
 def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav):
-    """Phones with times from TEXT, from --audio with --text, or from TIMINGS.
+    r"""Phones with times from TEXT, from --audio with --text, or from TIMINGS.
 
     \b
     Examples:

@@ -5,7 +5,6 @@ from math import gcd
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
 import soundfile
 
 from .._io import atomic_path
@@ -108,6 +107,8 @@ def resample(audio, sr, target_sr):
     """
     if sr == target_sr:
         return np.asarray(audio, dtype=np.float32)
+    import scipy.signal  # imported here: it costs a second at start-up
+
     g = gcd(int(sr), int(target_sr))
     out = scipy.signal.resample_poly(audio, target_sr // g, sr // g, axis=0)
     return out.astype(np.float32)

@@ -1,115 +1,56 @@
 """Text to speech with espeak-ng, embedded through its C API.
 
 The `espeakng-loader` wheel ships ``libespeak-ng`` and its data, so this path
-needs nothing but pip. We call the library through ctypes in synchronous mode
-with phoneme events switched on: one ``espeak_Synth`` call hands back the whole
-waveform and, in the same callback, an event at the first sample of every
-phoneme. That gives phone times to the sample, with no second pass.
+needs nothing but pip. We call the library through ctypes
+(:mod:`imagehead.speech._espeak_lib`) in synchronous mode with phoneme events
+switched on: one ``espeak_Synth`` call hands back the whole waveform and, in
+the same callback, an event at the first sample of every phoneme. That gives
+phone times to the sample, with no second pass.
 
-The C library keeps global state (one voice, one callback), so every call into
-it holds a module lock.
+Each synthesis runs in a fresh worker process, because espeak-ng's output
+depends on what it spoke before in the same process (see ``_espeak_lib``).
+Phonemizing (text to phones, no audio) runs in this process.
 """
 
-import ctypes
+import json
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError
+from ._espeak_lib import Espeak, EspeakError
 from .phoneset import PAUSE, PHONES, SILENCE, ipa_to_phones
 from .utterance import Utterance
 
 __all__ = ["synthesize", "phonemize", "list_voices"]
 
-# speak_lib.h
-_AUDIO_OUTPUT_SYNCHRONOUS = 2
-_INITIALIZE_PHONEME_EVENTS = 0x0001
-_INITIALIZE_PHONEME_IPA = 0x0002
-_POS_CHARACTER = 1
-_CHARS_UTF8 = 1
-_PHONEMES_IPA = 0x02
-_EVENT_LIST_TERMINATED = 0
-_EVENT_PHONEME = 7
-_RATE = 1
-
-
-class _EventId(ctypes.Union):
-    _fields_ = [("number", ctypes.c_int), ("name", ctypes.c_char_p),
-                ("string", ctypes.c_char * 8)]
-
-
-class _Event(ctypes.Structure):
-    _fields_ = [("type", ctypes.c_int), ("unique_identifier", ctypes.c_uint),
-                ("text_position", ctypes.c_int), ("length", ctypes.c_int),
-                ("audio_position", ctypes.c_int), ("sample", ctypes.c_int),
-                ("user_data", ctypes.c_void_p), ("id", _EventId)]
-
-
-class _VoiceInfo(ctypes.Structure):
-    _fields_ = [("name", ctypes.c_char_p), ("languages", ctypes.c_char_p),
-                ("identifier", ctypes.c_char_p), ("gender", ctypes.c_ubyte),
-                ("age", ctypes.c_ubyte), ("variant", ctypes.c_ubyte),
-                ("xx1", ctypes.c_ubyte), ("score", ctypes.c_int),
-                ("spare", ctypes.c_void_p)]
-
-
-_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_short),
-                             ctypes.c_int, ctypes.POINTER(_Event))
-
-_lock = threading.RLock()
-_state = {}
+_WORKER = Path(__file__).with_name("_espeak_lib.py")
+_lock = threading.Lock()
+_in_process = {}
 
 
 def _library():
-    """Load and initialise libespeak-ng once per process; return (lib, sr)."""
-    if "lib" in _state:
-        return _state["lib"], _state["sr"]
-    try:
-        import espeakng_loader
-    except ImportError as exc:  # a dependency, so only a broken install gets here
-        raise MissingDependencyError(
-            "espeak-ng is unavailable: install the 'espeakng-loader' package"
-        ) from exc
-    lib = ctypes.CDLL(espeakng_loader.get_library_path())
-    lib.espeak_Initialize.restype = ctypes.c_int
-    lib.espeak_Initialize.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_int]
-    lib.espeak_SetSynthCallback.argtypes = [_CALLBACK]
-    lib.espeak_SetVoiceByName.argtypes = [ctypes.c_char_p]
-    lib.espeak_SetParameter.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
-    lib.espeak_Synth.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_uint, ctypes.c_int,
-                                 ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p, ctypes.c_void_p]
-    lib.espeak_TextToPhonemes.restype = ctypes.c_char_p
-    lib.espeak_TextToPhonemes.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.c_int, ctypes.c_int]
-    lib.espeak_ListVoices.restype = ctypes.POINTER(ctypes.POINTER(_VoiceInfo))
-    lib.espeak_ListVoices.argtypes = [ctypes.c_void_p]
-    sr = lib.espeak_Initialize(
-        _AUDIO_OUTPUT_SYNCHRONOUS, 0, espeakng_loader.get_data_path().encode(),
-        _INITIALIZE_PHONEME_EVENTS | _INITIALIZE_PHONEME_IPA,
+    """Return the in-process espeak-ng, for phonemizing and listing voices."""
+    if "espeak" not in _in_process:
+        try:
+            _in_process["espeak"] = Espeak()
+        except ImportError as exc:  # a dependency, so only a broken install gets here
+            raise MissingDependencyError(
+                "espeak-ng is unavailable: install the 'espeakng-loader' package"
+            ) from exc
+        except EspeakError as exc:
+            raise MissingDependencyError(str(exc)) from None
+    return _in_process["espeak"]
+
+
+def _no_voice(voice):
+    return InputError(
+        f"espeak-ng has no voice {voice!r}; try 'en-us', 'en', 'de', 'fr', 'es' "
+        "(imagehead.speech.espeak.list_voices() lists them all)"
     )
-    if sr <= 0:
-        raise MissingDependencyError(f"espeak-ng failed to initialise (returned {sr})")
-    # The callback object must outlive every synthesis call.
-    _state["sink"] = None
-    _state["callback"] = _CALLBACK(_on_synth)
-    lib.espeak_SetSynthCallback(_state["callback"])
-    _state["lib"], _state["sr"] = lib, sr
-    _state["voice"] = None
-    return lib, sr
-
-
-def _on_synth(wav, n_samples, events):
-    sink = _state["sink"]
-    if n_samples > 0:
-        sink["chunks"].append(np.ctypeslib.as_array(wav, (n_samples,)).copy())
-    i = 0
-    while events[i].type != _EVENT_LIST_TERMINATED:
-        event = events[i]
-        if event.type == _EVENT_PHONEME:
-            # IPA names longer than the 8-byte field arrive truncated; a
-            # partial UTF-8 sequence at the end is dropped by 'ignore'.
-            sink["events"].append((event.sample, bytes(event.id.string).decode("utf-8", "ignore")))
-        i += 1
-    return 0
 
 
 def list_voices():
@@ -122,26 +63,7 @@ def list_voices():
         language code (``'en-us'``) is what ``voice=`` accepts.
     """
     with _lock:
-        lib, _ = _library()
-        array = lib.espeak_ListVoices(None)
-        voices = []
-        i = 0
-        while array[i]:
-            info = array[i].contents
-            voices.append((info.identifier.decode(), info.name.decode()))
-            i += 1
-    return voices
-
-
-def _set_voice(lib, voice):
-    if _state["voice"] == voice:
-        return
-    if lib.espeak_SetVoiceByName(voice.encode()) != 0:
-        raise InputError(
-            f"espeak-ng has no voice {voice!r}; try 'en-us', 'en', 'de', 'fr', 'es' "
-            "(imagehead.speech.espeak.list_voices() lists them all)"
-        )
-    _state["voice"] = voice
+        return _library().list_voices()
 
 
 def _check_text(text):
@@ -166,7 +88,8 @@ def synthesize(text, *, voice="en-us", rate=175):
     utterance : Utterance
         Phones timed to the sample from espeak-ng's phoneme events, starting
         and ending with silence, with the waveform (mono float32) at
-        espeak-ng's rate (22050 Hz).
+        espeak-ng's rate (22050 Hz). The same arguments give the same
+        samples, byte for byte.
 
     Raises
     ------
@@ -176,23 +99,27 @@ def synthesize(text, *, voice="en-us", rate=175):
     _check_text(text)
     if not 80 <= int(rate) <= 450:
         raise InputError(f"rate={rate} words per minute is outside 80-450")
-    source = f"espeak-ng voice {voice}"
-    with _lock:
-        lib, sr = _library()
-        _set_voice(lib, voice)
-        lib.espeak_SetParameter(_RATE, int(rate), 0)
-        _state["sink"] = sink = {"chunks": [], "events": []}
-        data = text.encode("utf-8") + b"\0"
-        buffer = ctypes.create_string_buffer(data)
-        status = lib.espeak_Synth(buffer, len(data), 0, _POS_CHARACTER, 0, _CHARS_UTF8, None, None)
-        _state["sink"] = None
-    if status != 0:
-        raise InputError(f"espeak-ng could not synthesize {text!r} (error {status})")
-    if not sink["chunks"]:
+    request = json.dumps({"text": text, "voice": voice, "rate": int(rate)})
+    run = subprocess.run([sys.executable, str(_WORKER)], input=request.encode(), capture_output=True)
+    header, _, pcm = run.stdout.partition(b"\n")
+    try:
+        reply = json.loads(header)
+    except ValueError:
+        detail = run.stderr.decode("utf-8", "replace").strip().splitlines()
+        raise MissingDependencyError(
+            f"the espeak-ng worker failed (exit {run.returncode}): {detail[-1] if detail else 'no output'}"
+        ) from None
+    if "error" in reply:
+        if reply["error"] == "voice":
+            raise _no_voice(voice)
+        raise InputError(f"{reply['message']}: {text!r}")
+    if len(pcm) != reply["n_bytes"] or not pcm:
         raise InputError(f"espeak-ng produced no audio for {text!r}")
-    audio = np.concatenate(sink["chunks"]).astype(np.float32) / 32768.0
+    sr = reply["sr"]
+    audio = np.frombuffer(pcm, dtype=np.int16).astype(np.float32) / 32768.0
+    source = f"espeak-ng voice {voice}"
     return Utterance.from_segments(
-        _events_to_segments(sink["events"], len(audio), sr, source),
+        _events_to_segments([tuple(e) for e in reply["events"]], len(audio), sr, source),
         audio=audio, sr=sr, source=source,
     )
 
@@ -245,17 +172,11 @@ def phonemize(text, *, voice="en-us"):
     """
     _check_text(text)
     with _lock:
-        lib, _ = _library()
-        _set_voice(lib, voice)
-        buffer = ctypes.create_string_buffer(text.encode("utf-8"))
-        pointer = ctypes.c_void_p(ctypes.addressof(buffer))
-        clauses = []
-        separator = ord("|") << 8  # bits 8-23: a character between phonemes
-        while pointer.value:
-            out = lib.espeak_TextToPhonemes(ctypes.byref(pointer), _CHARS_UTF8,
-                                            _PHONEMES_IPA | separator)
-            if out:
-                clauses.append(out.decode("utf-8"))
+        espeak = _library()
+        try:
+            clauses = espeak.phonemize(text, voice)
+        except EspeakError:
+            raise _no_voice(voice) from None
     words = []
     source = f"espeak-ng phonemizer ({voice})"
     for clause in clauses:

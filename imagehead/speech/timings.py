@@ -35,8 +35,9 @@ import math
 import re
 from pathlib import Path
 
-from .._io import atomic_path, write_text_atomic
+from .._io import write_text_atomic
 from ..errors import InputError
+from ._textgrid import format_textgrid, parse_textgrid
 from .phoneset import PAUSE, SILENCE, normalize_phone
 from .utterance import Utterance
 
@@ -89,6 +90,10 @@ def _read_segs(text, path):
 
 def _write_segs(utterance, alphabet_out):
     out = ["#"]
+    if utterance.bounds[0] > 0:
+        # Each line only ends a phone, so time before the first one must be
+        # written as a phone too: silence.
+        out.append(f"{float(utterance.bounds[0])!r} 100 {alphabet_out(SILENCE)}")
     for phone, _, end in utterance:
         out.append(f"{end!r} 100 {alphabet_out(phone)}")
     return "\n".join(out) + "\n"
@@ -125,15 +130,7 @@ def _write_lab(utterance, alphabet_out):
 # --- Praat TextGrid -----------------------------------------------------------
 
 def _read_textgrid(text, path, tier=None):
-    from praatio.utilities import textgrid_io
-
-    try:
-        parsed = textgrid_io.parseTextgridStr(text, includeEmptyIntervals=False)
-        tiers = [(t["name"], t["class"], t["entries"]) for t in parsed["tiers"]]
-    # praatio's regex parser reports malformed text through whatever the
-    # failing step raises; all of these mean "not a valid TextGrid".
-    except (ValueError, IndexError, KeyError, AttributeError, TypeError) as exc:
-        raise InputError(f"{path}: not a valid Praat TextGrid ({type(exc).__name__}: {exc})") from None
+    tiers = parse_textgrid(text, path)
     intervals = [(name, entries) for name, kind, entries in tiers if kind == "IntervalTier"]
     names = [name for name, _ in intervals]
     if tier is not None:
@@ -157,17 +154,11 @@ def _read_textgrid(text, path, tier=None):
     return rows
 
 
-def _write_textgrid(utterance, alphabet_out, path):
-    from praatio import textgrid
-    from praatio.utilities.constants import Interval
-
-    end = float(utterance.bounds[-1])
-    tier = textgrid.IntervalTier(
-        "phones", [Interval(a, b, alphabet_out(p)) for p, a, b in utterance], 0.0, end)
-    grid = textgrid.Textgrid()
-    grid.addTier(tier)
-    with atomic_path(path) as tmp:
-        grid.save(str(tmp), format="long_textgrid", includeBlankSpaces=True, reportingMode="error")
+def _write_textgrid(utterance, alphabet_out):
+    intervals = [(a, b, alphabet_out(p)) for p, a, b in utterance]
+    if utterance.bounds[0] > 0:
+        intervals.insert(0, (0.0, float(utterance.bounds[0]), ""))
+    return format_textgrid([("phones", intervals)], 0.0, float(utterance.bounds[-1]))
 
 
 # --- CSV and JSON -------------------------------------------------------------
@@ -348,7 +339,4 @@ def write_timings(utterance, path, *, alphabet="arpabet"):
     """
     suffix = _suffix(path, _WRITERS, "write")
     symbol = _output_symbol(alphabet)
-    if suffix == ".textgrid":
-        _write_textgrid(utterance, symbol, Path(path))
-    else:
-        write_text_atomic(path, _WRITERS[suffix](utterance, symbol))
+    write_text_atomic(path, _WRITERS[suffix](utterance, symbol))
