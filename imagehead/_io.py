@@ -32,6 +32,8 @@ def atomic_path(path):
     )
     os.close(fd)
     tmp = Path(tmp)
+    # mkstemp makes the file private (0600); outputs get the usual permissions.
+    os.chmod(tmp, 0o666 & ~_umask())
     try:
         yield tmp
         os.replace(tmp, path)
@@ -39,6 +41,12 @@ def atomic_path(path):
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_text_atomic(path, text):

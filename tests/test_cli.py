@@ -108,3 +108,14 @@ def test_the_installed_command_runs_as_a_subprocess(tmp_path):
 def test_version_and_help():
     assert run("--version").output.startswith("imagehead, version")
     assert "Phones with times" in run("phones", "--help").output
+
+
+def test_outputs_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "h.csv"
+    assert run("phones", DATA / "hts_fullcontext.lab", "-o", out).exit_code == 0
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
