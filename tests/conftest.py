@@ -5,8 +5,10 @@ import pytest
 
 import imagehead
 
-GRID = Path(__file__).resolve().parents[2] / "shared" / "data" / "grid"
 DATA = Path(__file__).resolve().parent / "data"
+# Audio, word alignment and measured lip aperture of two GRID corpus clips
+# (CC BY 4.0, see data/grid/ATTRIBUTION.md), copied from shared/data/grid.
+GRID = DATA / "grid"
 
 SENTENCE = "the time is now quarter to ten"
 
@@ -19,8 +21,6 @@ def spoken():
 
 @pytest.fixture(scope="session")
 def grid_dir():
-    if not GRID.is_dir():
-        pytest.skip(f"the GRID clips are not at {GRID}")
     return GRID
 
 
