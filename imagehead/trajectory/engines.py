@@ -1,0 +1,124 @@
+"""Trajectory engines: from viseme targets to shape parameters over time.
+
+Every engine is a pure function of frame times and :class:`Targets` that
+returns ``(n_times, n_components)`` parameters. Engines never see pixels or
+vertices, so the same engines drive the 2D image mode and the 3D mesh mode.
+"""
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["dominance", "dominance_weights", "interpolate", "sine_transition", "ENGINES"]
+
+
+def dominance(tau, *, alpha, theta_back, theta_fwd, c):
+    """Cohen-Massaro dominance of a target, thesis eq. (5.1).
+
+    ``D(tau) = alpha * exp(-theta * |tau| ** c)`` with ``theta = theta_back``
+    for ``tau >= 0`` and ``theta_fwd`` for ``tau < 0``.
+
+    Parameters
+    ----------
+    tau : float ndarray
+        Time from `t` to the target's centre, ``t_target - t`` (seconds):
+        positive before the target (anticipation), negative after it
+        (carry-over).
+    alpha : float or ndarray
+        Peak dominance (> 0).
+    theta_back, theta_fwd : float or ndarray
+        Decay rates before and after the target, s^-c (>= 0).
+    c : float or ndarray
+        Shape exponent (> 0): 1 is the exponential of Cohen and Massaro,
+        larger is rounder at the peak (thesis fig. 5.1).
+
+    Returns
+    -------
+    D : float ndarray
+        Broadcast shape of the arguments.
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    theta = np.where(tau >= 0, theta_back, theta_fwd)
+    return alpha * np.exp(-theta * np.abs(tau) ** c)
+
+
+def _log_dominance(times, targets):
+    tau = targets.times[None, :, None] - np.asarray(times, dtype=np.float64)[:, None, None]
+    theta = np.where(tau >= 0, targets.theta_back[None], targets.theta_fwd[None])
+    return np.log(targets.alpha)[None] - theta * np.abs(tau) ** targets.c[None]
+
+
+def dominance_weights(times, targets, *, chunk=512):
+    """Each target's normalised share of every parameter, eq. (5.2).
+
+    Parameters
+    ----------
+    times : (n_times,) float ndarray
+    targets : Targets
+
+    Returns
+    -------
+    weights : (n_times, n_targets, n_components) float ndarray
+        ``D_i(t) / sum_j D_j(t)``; sums to 1 over targets.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    out = np.empty((len(times), len(targets), targets.params.shape[1]))
+    for start in range(0, len(times), chunk):
+        log_d = _log_dominance(times[start:start + chunk], targets)
+        # Normalise in the log domain: far from every target the dominances
+        # underflow to zero, their ratios do not.
+        log_d -= log_d.max(axis=1, keepdims=True)
+        d = np.exp(log_d)
+        out[start:start + chunk] = d / d.sum(axis=1, keepdims=True)
+    return out
+
+
+def _dominance_engine(times, targets, *, chunk=256):
+    """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2)."""
+    times = np.asarray(times, dtype=np.float64)
+    out = np.empty((len(times), targets.params.shape[1]))
+    for start in range(0, len(times), chunk):
+        log_d = _log_dominance(times[start:start + chunk], targets)
+        log_d -= log_d.max(axis=1, keepdims=True)
+        d = np.exp(log_d)
+        out[start:start + chunk] = (d * targets.params[None]).sum(axis=1) / d.sum(axis=1)
+    return out
+
+
+def sine_transition(t, t_i, t_j):
+    """The transition function of thesis eq. (6.1), phi = sin(pi (t - t_i) / (2 (t_j - t_i))).
+
+    0 at `t_i`, 1 at `t_j` (where it arrives with zero slope).
+    """
+    return np.sin(0.5 * np.pi * (t - t_i) / (t_j - t_i))
+
+
+def interpolate(times, targets):
+    """Pass through every target with sine transitions, thesis eq. (6.1).
+
+    Between targets i and j: ``(1 - phi) V_i + phi V_j``. Before the first
+    target the first is held, after the last the last. This is the
+    baseline that over-articulates: every target is met exactly.
+
+    Returns
+    -------
+    params : (n_times, n_components) float ndarray
+    """
+    times = np.asarray(times, dtype=np.float64)
+    t = targets.times
+    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
+    i = j - 1
+    phi = np.clip(sine_transition(times, t[i], t[j]), 0.0, 1.0)[:, None]
+    return (1.0 - phi) * targets.params[i] + phi * targets.params[j]
+
+
+ENGINES = {"dominance": _dominance_engine, "interpolate": interpolate}
+"""Engine name to function ``(times, targets) -> (n_times, n_components)``."""
+
+
+def engine(name):
+    """Return the engine function called `name`."""
+    try:
+        return ENGINES[name]
+    except KeyError:
+        raise InputError(f"unknown engine {name!r}; known: {', '.join(ENGINES)}") from None

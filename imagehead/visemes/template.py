@@ -1,0 +1,64 @@
+"""The default landmark template: named points, their groups, and contours.
+
+The sample face is labelled with exactly these points, and the labelling tool
+places them on a new photograph. Groups say what a point follows: anchors
+(image corners and edge midpoints) and the upper face (outline at the temples
+and cheekbones, eyes, brows, nose) are fixed, so warps keep the head and the
+background still; the jaw, cheeks and lips move.
+
+Left and right are the image's (the viewer's), not the subject's.
+"""
+
+__all__ = ["LANDMARKS", "GROUPS", "CONTOURS", "landmark_names"]
+
+GROUPS = ("anchor", "outline", "eye", "brow", "nose", "jaw", "cheek", "outer_lip", "inner_lip")
+"""Landmark groups a viseme set may use."""
+
+LANDMARKS = (
+    # (name, group, fixed)
+    ("corner_tl", "anchor", True), ("edge_top", "anchor", True), ("corner_tr", "anchor", True),
+    ("edge_right", "anchor", True), ("corner_br", "anchor", True), ("edge_bottom", "anchor", True),
+    ("corner_bl", "anchor", True), ("edge_left", "anchor", True),
+    ("temple_l", "outline", True), ("temple_r", "outline", True),
+    ("cheekbone_l", "outline", True), ("cheekbone_r", "outline", True),
+    ("eye_l_outer", "eye", True), ("eye_l_inner", "eye", True),
+    ("eye_r_inner", "eye", True), ("eye_r_outer", "eye", True),
+    ("brow_l", "brow", True), ("brow_r", "brow", True),
+    ("nose_bridge", "nose", True), ("nose_tip", "nose", True), ("nostril_l", "nose", True),
+    ("nostril_r", "nose", True), ("subnasale", "nose", True),
+    ("jaw_l_angle", "jaw", False), ("jaw_l_mid", "jaw", False), ("jaw_l_low", "jaw", False),
+    ("chin", "jaw", False), ("jaw_r_low", "jaw", False), ("jaw_r_mid", "jaw", False),
+    ("jaw_r_angle", "jaw", False),
+    ("cheek_l", "cheek", False), ("cheek_r", "cheek", False),
+    ("mouth_corner_l", "outer_lip", False), ("upper_outer_l2", "outer_lip", False),
+    ("upper_outer_l1", "outer_lip", False), ("upper_outer_mid", "outer_lip", False),
+    ("upper_outer_r1", "outer_lip", False), ("upper_outer_r2", "outer_lip", False),
+    ("mouth_corner_r", "outer_lip", False), ("lower_outer_r2", "outer_lip", False),
+    ("lower_outer_r1", "outer_lip", False), ("lower_outer_mid", "outer_lip", False),
+    ("lower_outer_l1", "outer_lip", False), ("lower_outer_l2", "outer_lip", False),
+    ("inner_corner_l", "inner_lip", False), ("upper_inner_l", "inner_lip", False),
+    ("upper_inner_mid", "inner_lip", False), ("upper_inner_r", "inner_lip", False),
+    ("inner_corner_r", "inner_lip", False), ("lower_inner_r", "inner_lip", False),
+    ("lower_inner_mid", "inner_lip", False), ("lower_inner_l", "inner_lip", False),
+)
+"""tuple of (name, group, fixed): the default template, 52 points."""
+
+CONTOURS = {
+    "outer_lip": ("mouth_corner_l", "upper_outer_l2", "upper_outer_l1", "upper_outer_mid", "upper_outer_r1",
+                  "upper_outer_r2", "mouth_corner_r", "lower_outer_r2", "lower_outer_r1", "lower_outer_mid",
+                  "lower_outer_l1", "lower_outer_l2", "mouth_corner_l"),
+    "inner_lip": ("inner_corner_l", "upper_inner_l", "upper_inner_mid", "upper_inner_r", "inner_corner_r",
+                  "lower_inner_r", "lower_inner_mid", "lower_inner_l", "inner_corner_l"),
+    "jaw": ("temple_l", "cheekbone_l", "jaw_l_angle", "jaw_l_mid", "jaw_l_low", "chin", "jaw_r_low",
+            "jaw_r_mid", "jaw_r_angle", "cheekbone_r", "temple_r"),
+    "nose": ("nose_bridge", "nose_tip", "subnasale"),
+    "nostrils": ("nostril_l", "subnasale", "nostril_r"),
+    "eye_l": ("eye_l_outer", "eye_l_inner"),
+    "eye_r": ("eye_r_inner", "eye_r_outer"),
+}
+"""dict of str to tuple: named polylines through the template's points, for drawing."""
+
+
+def landmark_names():
+    """Return the template's landmark names in order."""
+    return tuple(name for name, _, _ in LANDMARKS)
