@@ -1,11 +1,14 @@
 """imagehead: talking faces from viseme images and speech.
 
-The speech front end is available now (:mod:`imagehead.speech`); the later
-stages (viseme sets, trajectories, rendering) build on the :class:`Utterance`
-it returns.
+Stages, each its own subpackage: :mod:`imagehead.speech` (text, audio or
+timing files to an :class:`Utterance`), :mod:`imagehead.visemes` (viseme sets
+and phone-to-viseme maps), :mod:`imagehead.shape` (the PCA shape model),
+:mod:`imagehead.trajectory` (targets and engines, giving a :class:`Track`).
 """
 
+from .animate import animate, shape_model
 from .errors import ImageheadError, InputError, MissingDependencyError
+from .shape import ShapeModel
 from .speech import (
     Utterance,
     read_timings,
@@ -14,11 +17,14 @@ from .speech import (
     utterance_from_timings,
     write_timings,
 )
+from .trajectory import Track
+from .visemes import VisemeSet, load_visemes
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ImageheadError", "InputError", "MissingDependencyError", "Utterance",
     "utterance_from_text", "utterance_from_audio", "utterance_from_timings",
-    "read_timings", "write_timings", "__version__",
+    "read_timings", "write_timings", "VisemeSet", "load_visemes", "ShapeModel", "shape_model", "Track",
+    "animate", "__version__",
 ]

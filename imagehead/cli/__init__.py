@@ -12,7 +12,9 @@ import click
 
 from .. import __version__
 from ..errors import ImageheadError
+from .inspect_cmd import inspect
 from .phones import phones
+from .plot import plot
 
 __all__ = ["main"]
 
@@ -52,4 +54,5 @@ def main(verbose, quiet):
     logging.basicConfig(level=level, format="imagehead: %(message)s")
 
 
-main.add_command(phones)
+for command in (phones, inspect, plot):
+    main.add_command(command)

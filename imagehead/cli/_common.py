@@ -50,6 +50,29 @@ def speech_options(command):
     return command
 
 
+def engine_options(command):
+    """Options that choose the face and the trajectory engine."""
+    from ..trajectory import ENGINES
+
+    options = [
+        click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
+                     help="Viseme set directory (default: the bundled sample face)."),
+        click.option("--engine", type=click.Choice(sorted(ENGINES)), default="dominance", show_default=True,
+                     help="Trajectory engine."),
+        click.option("--fps", type=float, default=25.0, show_default=True, help="Frames per second."),
+        click.option("--variance", type=float, default=0.99, show_default=True,
+                     help="Share of shape variance the PCA model keeps."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def check_fps(fps):
+    if not (fps > 0 and fps <= 1000):
+        raise click.BadParameter(f"{fps:g} must be in (0, 1000]", param_hint="--fps")
+
+
 def load_utterance(source, audio, text, tts, voice, rate, tier, alphabet):
     """Run the front end the arguments ask for: TEXT, --audio/--text or TIMINGS."""
     if source is not None and is_timing_path(source):

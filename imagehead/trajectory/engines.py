@@ -86,7 +86,7 @@ def _dominance_engine(times, targets, *, chunk=256):
 
 
 def sine_transition(t, t_i, t_j):
-    """The transition function of thesis eq. (6.1), phi = sin(pi (t - t_i) / (2 (t_j - t_i))).
+    """Return the transition of thesis eq. (6.1), phi = sin(pi (t - t_i) / (2 (t_j - t_i))).
 
     0 at `t_i`, 1 at `t_j` (where it arrives with zero slope).
     """

@@ -22,6 +22,9 @@ class Track:
         The engine's output.
     model : ShapeModel
         The model the parameters live in; :meth:`geometry` uses it.
+    targets : Targets
+        The targets the engine ran over (the renderer morphs between the
+        images of the two around each frame, thesis eq. 6.2).
     fps : float
     engine : str
     """
@@ -29,6 +32,7 @@ class Track:
     times: np.ndarray
     params: np.ndarray
     model: object
+    targets: object
     fps: float
     engine: str
 
@@ -73,4 +77,5 @@ def synthesize_track(targets, model, *, fps=25.0, engine="dominance"):
     """
     function = get_engine(engine)
     times = frame_times(targets.start, targets.end, fps)
-    return Track(times=times, params=function(times, targets), model=model, fps=float(fps), engine=engine)
+    return Track(times=times, params=function(times, targets), model=model, targets=targets, fps=float(fps),
+                 engine=engine)

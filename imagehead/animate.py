@@ -1,0 +1,43 @@
+"""From an Utterance and a viseme set to a Track: the middle of the pipeline."""
+
+from .shape import fit_shape_model
+from .trajectory import make_targets, synthesize_track
+from .visemes import load_visemes
+
+__all__ = ["animate", "shape_model"]
+
+
+def shape_model(visemes, *, variance=0.99, n_components=None):
+    """Fit the PCA shape model of a viseme set's geometries (thesis 6.2, fig. 6.5)."""
+    return fit_shape_model(visemes.points, variance=variance, n_components=n_components)
+
+
+def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0.99, n_components=None,
+            model=None):
+    """Compute the shape trajectory of an utterance on a face.
+
+    Parameters
+    ----------
+    utterance : Utterance
+    visemes : VisemeSet or str or os.PathLike, optional
+        A loaded set or its directory; default: the bundled sample face.
+    engine : {'dominance', 'interpolate'}
+    fps : float
+        Frames per second of the track.
+    variance, n_components
+        Shape model size (see :func:`imagehead.shape.fit_shape_model`).
+    model : ShapeModel, optional
+        A model fitted already (then `variance` and `n_components` are unused).
+
+    Returns
+    -------
+    track : Track
+        ``track.targets`` holds the targets, ``track.geometry()`` the
+        landmark positions per frame.
+    """
+    if visemes is None or not hasattr(visemes, "points"):
+        visemes = load_visemes(visemes)
+    if model is None:
+        model = shape_model(visemes, variance=variance, n_components=n_components)
+    targets = make_targets(utterance, visemes, model)
+    return synthesize_track(targets, model, fps=fps, engine=engine)

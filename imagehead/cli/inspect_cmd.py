@@ -1,0 +1,34 @@
+"""``imagehead inspect``: a picture of a viseme set's shape model."""
+
+from pathlib import Path
+
+import click
+
+from ..animate import shape_model
+from ..visemes import load_visemes
+from ._common import reports_errors
+
+
+@click.command("inspect")
+@click.argument("directory", required=False, type=click.Path(file_okay=False), metavar="DIR")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--variance", type=float, default=0.99, show_default=True, help="Share of variance to keep.")
+@click.option("--modes", type=click.IntRange(1, 12), default=4, show_default=True, help="Components to draw.")
+@reports_errors
+def inspect(directory, output, variance, modes):
+    """Draw the PCA modes of viseme set DIR (default: the sample face) as mean +/- 3 sqrt(lambda).
+
+    Also prints each component's share of the variance.
+    """
+    from ..display import plot_modes
+
+    if Path(output).suffix.lower() != ".png":
+        raise click.UsageError(f"-o {output!r}: the picture is a .png")
+    visemes = load_visemes(directory)
+    model = shape_model(visemes, variance=variance)
+    plot_modes(model, visemes, output, n_modes=modes)
+    cumulative = 0.0
+    for i, share in enumerate(model.explained_variance_ratio, start=1):
+        cumulative += share
+        click.echo(f"component {i}: {100 * share:6.2f}%  (cumulative {100 * cumulative:6.2f}%)")
+    click.echo(f"{model.n_components} components for {100 * variance:g}% of the variance -> {output}", err=True)
