@@ -119,3 +119,45 @@ def test_outputs_get_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
+
+
+def read_png(path):
+    from imagehead.visemes import read_image
+
+    return read_image(path)
+
+
+def test_inspect_draws_the_modes_and_reports_variance(tmp_path):
+    out = tmp_path / "modes.png"
+    result = run("inspect", "-o", out)
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("component")]
+    assert len(lines) >= 2 and "component 1:" in lines[0]
+    picture = read_png(out)
+    assert picture.shape[0] > 400 and picture.shape[1] > 1000 and picture.std() > 0.05
+
+
+def test_plot_draws_trajectories_for_each_engine(tmp_path):
+    for engine in ("dominance", "interpolate"):
+        out = tmp_path / f"{engine}.png"
+        result = run("plot", "bob bought a map", "--engine", engine, "-o", out, "--fps", "50")
+        assert result.exit_code == 0, result.output
+        assert read_png(out).std() > 0.05
+    assert run("plot", DATA / "hts_fullcontext.lab", "-o", tmp_path / "lab.png").exit_code == 0
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["inspect", "{tmp}", "-o", "{tmp}/m.png"], "has no visemes.json"),
+    (["inspect", "-o", "{tmp}/m.jpg"], "is a .png"),
+    (["inspect", "-o", "{tmp}/m.png", "--variance", "2"], "variance=2.0 must be in"),
+    (["plot", "hello", "-o", "{tmp}/m.png", "--fps", "0"], "--fps"),
+    (["plot", "hello", "-o", "{tmp}/m.png", "--fps", "-3"], "--fps"),
+    (["plot", "hello", "-o", "{tmp}/m.png", "--visemes", "{tmp}/nowhere"], "is not a directory"),
+    (["plot", "", "-o", "{tmp}/m.png"], "nothing to speak"),
+])
+def test_picture_commands_reject_bad_input(tmp_path, args, message):
+    result = run(*[a.format(tmp=tmp_path) for a in args])
+    assert result.exit_code == 2, result.output
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert not list(tmp_path.glob("m.*"))

@@ -111,10 +111,19 @@ def landmarks(pose):
 
 # --- drawing helpers ----------------------------------------------------------
 
-def spline(points, closed=False, samples=24):
-    """Catmull-Rom curve through `points` ((n, 2)), passing through each one."""
+def spline(points, closed=False, samples=24, ends=None):
+    """Catmull-Rom curve through `points` ((n, 2)), passing through each one.
+
+    An open curve's end tangents come from `ends` (two phantom points) when
+    given, else from reflecting the second and penultimate points.
+    """
     pts = np.asarray(points, dtype=np.float64)
-    ext = np.vstack([pts[-1:], pts, pts[:2]]) if closed else np.vstack([2 * pts[:1] - pts[1:2], pts, 2 * pts[-1:] - pts[-2:-1]])
+    if closed:
+        ext = np.vstack([pts[-1:], pts, pts[:2]])
+    elif ends is not None:
+        ext = np.vstack([ends[0], pts, ends[1]])
+    else:
+        ext = np.vstack([2 * pts[:1] - pts[1:2], pts, 2 * pts[-1:] - pts[-2:-1]])
     n = len(pts) if closed else len(pts) - 1
     t = np.linspace(0, 1, samples, endpoint=False)[:, None]
     out = []
@@ -201,10 +210,15 @@ def draw(pose):
         paint(canvas, soften(stroke_mask(inner_ear, 3), 2) * 0.45, SKIN_DARK)
 
     # Face outline through the fixed upper points and the jaw landmarks.
-    outline = np.vstack([P("temple_l"), [[140, 130], [190, 92], [256, 80], [322, 92], [372, 130]],
-                         P("temple_r", "cheekbone_r", "jaw_r_angle", "jaw_r_mid", "jaw_r_low", "chin",
-                           "jaw_l_low", "jaw_l_mid", "jaw_l_angle", "cheekbone_l")])
-    face_poly = spline(outline, closed=True)
+    # Two open splines so that the curve above the cheekbones never depends
+    # on the moving jaw points: the fixed top of the head, and the jaw line.
+    rest_angles = np.array([[142.0, 338.0], [370.0, 338.0]])
+    top_curve = spline(np.vstack([P("cheekbone_l", "temple_l"), [[140, 130], [190, 92], [256, 80], [322, 92],
+                                                                 [372, 130]], P("temple_r", "cheekbone_r")]),
+                       ends=rest_angles)
+    jaw_curve = spline(P("cheekbone_r", "jaw_r_angle", "jaw_r_mid", "jaw_r_low", "chin", "jaw_l_low", "jaw_l_mid",
+                         "jaw_l_angle", "cheekbone_l"), ends=P("temple_r", "temple_l"))
+    face_poly = np.vstack([top_curve, jaw_curve])
     face = mask_of(face_poly)
     # A shadow the jaw casts on the neck moves with the jaw.
     jaw_shadow = soften(mask_of(face_poly + [0, 9]), 7) * neck_mask * (1 - face)

@@ -108,7 +108,8 @@ def interpolate(times, targets):
     t = targets.times
     j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
     i = j - 1
-    phi = np.clip(sine_transition(times, t[i], t[j]), 0.0, 1.0)[:, None]
+    # Clamping the time (not phi) holds the end targets outside their span.
+    phi = sine_transition(np.clip(times, t[i], t[j]), t[i], t[j])[:, None]
     return (1.0 - phi) * targets.params[i] + phi * targets.params[j]
 
 

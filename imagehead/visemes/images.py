@@ -53,7 +53,7 @@ def read_image(path):
     image = oiio.ImageInput.open(str(path))
     if image is None:
         raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
-    pixels = image.read_image(0, 0, 0, -1, oiio.FLOAT)
+    pixels = image.read_image(oiio.FLOAT)
     image.close()
     if pixels is None:
         raise InputError(f"cannot decode image {str(path)!r}: {oiio.geterror().strip()}")
