@@ -8,6 +8,7 @@ and phone-to-viseme maps), :mod:`imagehead.shape` (the PCA shape model),
 
 from .animate import animate, shape_model
 from .errors import ImageheadError, InputError, MissingDependencyError
+from .pipeline import Summary, render_timings, say, sync, synthesize
 from .shape import ShapeModel
 from .speech import (
     Utterance,
@@ -26,5 +27,5 @@ __all__ = [
     "ImageheadError", "InputError", "MissingDependencyError", "Utterance",
     "utterance_from_text", "utterance_from_audio", "utterance_from_timings",
     "read_timings", "write_timings", "VisemeSet", "load_visemes", "ShapeModel", "shape_model", "Track",
-    "animate", "__version__",
+    "animate", "say", "sync", "render_timings", "synthesize", "Summary", "__version__",
 ]

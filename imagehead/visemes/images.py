@@ -7,7 +7,7 @@ import numpy as np
 from .._io import atomic_path
 from ..errors import InputError
 
-__all__ = ["read_image", "image_size", "write_image"]
+__all__ = ["read_image", "image_size", "image_bits", "write_image"]
 
 
 def _oiio():
@@ -34,6 +34,17 @@ def image_size(path):
     spec = image.spec()
     image.close()
     return spec.width, spec.height, spec.nchannels
+
+
+def image_bits(path):
+    """Return the bits per channel an image file stores (8, 16, 32; 16 for half float)."""
+    oiio = _oiio()
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+    bits = image.spec().format.size() * 8
+    image.close()
+    return bits
 
 
 def read_image(path):

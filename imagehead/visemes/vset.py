@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..speech.phoneset import PHONES
-from .images import image_size, read_image
+from .images import image_bits, image_size, read_image
 from .maps import MAPS, phone_to_viseme_map
 from .template import GROUPS
 
@@ -114,6 +114,10 @@ class VisemeSet:
     def image(self, label):
         """Read viseme `label`'s image as ``(height, width, 3)`` float32 in [0, 1]."""
         return read_image(self.images[self.index(label)])
+
+    def bits(self, label):
+        """Bits per channel of viseme `label`'s image file (8 for ordinary PNG/JPEG)."""
+        return image_bits(self.images[self.index(label)])
 
     def viseme_of(self, phone):
         """Return the label of the viseme that shows `phone`."""
