@@ -5,11 +5,12 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 from .animate import animate
 from .errors import InputError
-from .render import FoldWarning, FrameRenderer, FrameSequenceSink, VideoSink, check_output_dir, output_kind
+from .render import FoldWarning, FrameRenderer, FrameSequenceSink, VideoSink, check_output_dir, output_kind, write_track
 from .render import output_size as resolve_size
-from .render import write_track
 from .speech import utterance_from_audio, utterance_from_text, utterance_from_timings
 from .visemes import load_visemes
 
@@ -110,18 +111,21 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
         sink = VideoSink(output, width, height, track.fps, n, audio=utterance.audio, sr=utterance.sr)
     else:
         sink = FrameSequenceSink(output)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", FoldWarning)
+    # The warps' small matrix products gain nothing from BLAS threads, whose
+    # spinning steals the cores OpenCV's remap runs on (measured: 10.8 ms a
+    # frame at 512x512 with them, 6.6 ms without).
+    with threadpool_limits(1, user_api="blas"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", FoldWarning)  # summarised below, once
         with sink:
             for index, frame in enumerate(renderer.frames(track)):
                 sink.write(frame)
                 if progress is not None:
                     progress(index + 1, n)
-    folds = [w for w in caught if issubclass(w.category, FoldWarning)]
-    for w in caught:  # hand everything on to the caller's filters, folds included
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    warning = renderer.fold_warning()
+    if warning is not None:
+        warnings.warn(warning, stacklevel=2)
     return Summary(Path(output), kind, n, track.fps, n / track.fps, (width, height), engine, len(utterance),
-                   time.perf_counter() - started, folds=len(folds))
+                   time.perf_counter() - started, folds=len(renderer.folds))
 
 
 def say(text, output, *, tts="espeak", voice=None, rate=175, **options):

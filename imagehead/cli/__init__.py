@@ -15,6 +15,7 @@ from ..errors import ImageheadError
 from .inspect_cmd import inspect
 from .phones import phones
 from .plot import plot
+from .video import render_command, say_command, sync_command
 
 __all__ = ["main"]
 
@@ -54,5 +55,5 @@ def main(verbose, quiet):
     logging.basicConfig(level=level, format="imagehead: %(message)s")
 
 
-for command in (phones, inspect, plot):
+for command in (say_command, sync_command, render_command, phones, inspect, plot):
     main.add_command(command)

@@ -20,19 +20,15 @@ Two deliberate refinements of eq. 6.2, both measured on the sample face:
   exactly.
 """
 
-import logging
 import warnings
 
 import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..warp import DEFAULT_STEP, RBFWarp, fast_maps, jacobian_min
+from ..warp import DEFAULT_STEP, FastField, RBFWarp, jacobian_min
 
 __all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size"]
-
-log = logging.getLogger("imagehead")
-
 
 _INVISIBLE = 0.5 / 255
 
@@ -109,30 +105,51 @@ class FrameRenderer:
         RBF kernel (see :data:`imagehead.warp.KERNELS`).
     step : int
         Coarse-grid spacing of the fast warp field, in output pixels.
+    fine_step : int
+        Its spacing around the lips (the image's far parts get 2 * step).
     check_folds : bool
-        Warn (:class:`FoldWarning`) when a warp would fold the image.
+        Record in :attr:`folds` every frame whose warp folds the image;
+        :meth:`fold_warning` summarises them.
     """
 
-    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, check_folds=True):
+    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, fine_step=2, check_folds=True):
         self.width, self.height = size or (visemes.width, visemes.height)
         self.scale = np.array([self.width / visemes.width, self.height / visemes.height])
-        self.kernel, self.step, self.check_folds = kernel, step, check_folds
+        self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
+        lips = np.array([g in ("outer_lip", "inner_lip") for g in visemes.groups])
+        self._moving = ~visemes.fixed
+        self._lips = lips if lips.any() else self._moving
         self.labels = visemes.labels
         self.model = model
         # Landmarks are in pixel-edge coordinates (0 = the left edge of the
         # first pixel); cv2.remap addresses pixel centres.
         self.geometries = {label: self.to_pixels(model.reconstruct(model.project(visemes.geometry(label))))
                            for label in visemes.labels}
+        every = np.stack(list(self.geometries.values()))
+        self._extent = {mask.tobytes(): np.vstack([every[:, mask].min(axis=0), every[:, mask].max(axis=0)])
+                        for mask in (self._moving, self._lips)}
         self._visemes = visemes
         self._images = {}
-        self._warned = set()
+        self.folds = []  # (frame, labels, smallest Jacobian) of every warp that folds
+
+    def regions(self, geometry):
+        """Boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
+
+        Both cover the frame's geometry and every viseme's, since each warp
+        bends between the two.
+        """
+        boxes = []
+        for mask, margin in ((self._moving, 4 * self.step), (self._lips, 2 * self.step)):
+            points = np.vstack([geometry[mask], self._extent[mask.tobytes()]])
+            boxes.append((*(points.min(axis=0) - margin), *(points.max(axis=0) + margin)))
+        return boxes
 
     def to_pixels(self, geometry):
         """Landmark coordinates of the viseme images -> output pixel-centre coordinates."""
         return geometry * self.scale - 0.5
 
     def image(self, label):
-        """The viseme image at the output size: uint8 RGB, or float32 for deep images."""
+        """Return the viseme image at the output size: uint8 RGB, or float32 for deep images."""
         if label not in self._images:
             pixels = self._visemes.image(label)
             if (self.width, self.height) != (self._visemes.width, self._visemes.height):
@@ -144,26 +161,44 @@ class FrameRenderer:
             self._images[label] = np.ascontiguousarray(pixels)
         return self._images[label]
 
-    def warp_image(self, label, geometry, *, frame=None, pair=None):
-        """Warp viseme `label`'s image so its landmarks land on `geometry` (output pixel-centre coordinates)."""
-        source = self.geometries[label]
-        image = self.image(label)
-        if np.array_equal(source, geometry):
-            return image
-        # The backward map: for each output pixel, where to read in the source.
-        warp = RBFWarp.from_estimate(geometry, source, kernel=self.kernel)
-        field, coarse = fast_maps(warp, self.width, self.height, step=self.step, exact_at=geometry)
+    def warp_images(self, labels, geometry, *, frame=None):
+        """Warp the images of `labels` so their landmarks land on `geometry` (output pixel-centre coordinates).
+
+        The warps share their centres (the frame's geometry), so one solve
+        and one set of kernel evaluations serve all of them.
+        """
+        out = [self.image(label) if np.array_equal(self.geometries[label], geometry) else None for label in labels]
+        todo = [k for k, image in enumerate(out) if image is None]
+        if not todo:
+            return out
+        # The backward maps: for each output pixel, where to read in each source.
+        warp = RBFWarp.from_estimate(geometry, np.stack([self.geometries[labels[k]] for k in todo]),
+                                     kernel=self.kernel)
+        moving, lips = self.regions(geometry)
+        fast = FastField(warp, self.width, self.height, step=self.step, region=moving, fine_region=lips,
+                         fine_step=self.fine_step, exact_at=geometry)
+        fields = fast.maps()
+        fields = [fields] if len(todo) == 1 else fields
         if self.check_folds:
-            det = jacobian_min(coarse, self.width, self.height, self.step)
-            key = pair or (label,)
-            if det <= 0 and key not in self._warned:
-                self._warned.add(key)
-                where = f"frame {frame}" if frame is not None else "a frame"
-                between = f" (between visemes {pair[0]!r} and {pair[1]!r})" if pair else ""
-                warnings.warn(FoldWarning(
-                    f"{where}{between}: warping viseme {label!r} onto the frame's geometry folds the image "
-                    f"(smallest Jacobian {det:.2f}); that pair's landmarks move too far apart"), stacklevel=2)
-        return cv2.remap(image, field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            self._check_folds(fast, [labels[k] for k in todo], labels, frame)
+        for k, field in zip(todo, fields, strict=True):
+            out[k] = cv2.remap(self.image(labels[k]), field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out
+
+    def _check_folds(self, fast, warped, labels, frame):
+        det = jacobian_min(fast)
+        if det <= 0:
+            self.folds.append((frame, tuple(labels), det))
+
+    def fold_warning(self):
+        """Return a :class:`FoldWarning` summarising the folds seen so far, or None."""
+        if not self.folds:
+            return None
+        frame, labels, det = min(self.folds, key=lambda fold: fold[2])
+        pair = " and ".join(map(repr, labels))
+        return FoldWarning(
+            f"{len(self.folds)} frame(s) fold the image; the worst is frame {frame}, between visemes {pair} "
+            f"(smallest Jacobian {det:.2f}): their landmarks move too far apart for one smooth warp")
 
     def frame(self, track, index):
         """Render frame `index` of `track` (thesis eq. 6.2, alpha from geometry)."""
@@ -172,21 +207,21 @@ class FrameRenderer:
         geometry = self.to_pixels(track.geometry(index))
         i = int(np.clip(np.searchsorted(targets.times, t, side="right") - 1, 0, len(targets) - 2))
         first, second = targets.labels[i], targets.labels[i + 1]
-        if first == second:
-            return self.warp_image(first, geometry, frame=index)
-        alpha = blend_weight(track.params[index], targets.params[i], targets.params[i + 1])
+        alpha = 0.0 if first == second else blend_weight(track.params[index], targets.params[i], targets.params[i + 1])
         # A weight under half a grey level cannot show in 8 bits: skip that warp.
         if alpha < _INVISIBLE:
-            return self.warp_image(first, geometry, frame=index, pair=(first, second))
+            return self.warp_images([first], geometry, frame=index)[0]
         if alpha > 1 - _INVISIBLE:
-            return self.warp_image(second, geometry, frame=index, pair=(first, second))
-        a = self.warp_image(first, geometry, frame=index, pair=(first, second))
-        b = self.warp_image(second, geometry, frame=index, pair=(first, second))
+            return self.warp_images([second], geometry, frame=index)[0]
+        a, b = self.warp_images([first, second], geometry, frame=index)
         if a.dtype == np.uint8:
             return cv2.addWeighted(a, 1.0 - alpha, b, alpha, 0.0)
         return (1.0 - alpha) * a + alpha * b
 
     def frames(self, track):
-        """Yield every frame of `track` in order."""
+        """Yield every frame of `track` in order; warn once at the end if any folded."""
         for index in range(len(track)):
             yield self.frame(track, index)
+        warning = self.fold_warning()
+        if warning is not None:
+            warnings.warn(warning, stacklevel=2)

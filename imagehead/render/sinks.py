@@ -32,8 +32,8 @@ _PATTERN = re.compile(r"%0?\d*d")
 def output_kind(path):
     """Return 'video', 'frames' or 'track' for an output path, from its suffix.
 
-    A directory (existing, or written with a trailing slash) or a name with a
-    printf pattern (``out_%05d.png``) is an image sequence.
+    A directory (existing, or a name without a suffix, which is created) or a
+    name with a printf pattern (``out_%05d.png``) is an image sequence.
 
     Raises
     ------
@@ -42,7 +42,7 @@ def output_kind(path):
     """
     text = str(path)
     suffix = Path(text).suffix.lower()
-    if text.endswith(("/", os.sep)) or Path(text).is_dir():
+    if text.endswith(("/", os.sep)) or Path(text).is_dir() or not suffix:
         return "frames"
     if _PATTERN.search(Path(text).name):
         if suffix not in FRAME_SUFFIXES:
@@ -114,7 +114,7 @@ class VideoSink:
             audio_path = str(Path(workdir, "audio.wav"))
             write_audio(audio_path, np.pad(audio, pad), self.sr)
         if video_codec == "libx264":
-            quality = ["-crf", "18", "-preset", "medium", "-movflags", "+faststart"]
+            quality = ["-crf", "18", "-preset", "veryfast", "-movflags", "+faststart"]
         else:
             quality = ["-crf", "32", "-b:v", "0", "-deadline", "good", "-cpu-used", "4", "-row-mt", "1"]
         # No encoder or muxer metadata (dates, versions): the same frames give the same file.
@@ -162,7 +162,7 @@ class FrameSequenceSink:
 
     def __init__(self, path):
         text = str(path)
-        if text.endswith(("/", os.sep)) or Path(text).is_dir():
+        if not _PATTERN.search(Path(text).name):
             self.directory, self.pattern = Path(text.rstrip("/" + os.sep) or "."), "frame_%05d.png"
         else:
             self.directory, self.pattern = Path(text).parent, Path(text).name
@@ -195,7 +195,7 @@ class FrameSequenceSink:
         return False
 
     def paths(self):
-        """The files written, in order."""
+        """Return the files written, in order."""
         return [self.directory / (self.pattern % k) for k in range(self.written)]
 
 

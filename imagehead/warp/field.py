@@ -1,38 +1,25 @@
 """Evaluating a warp over every pixel, fast, and checking it does not fold.
 
 The exact field costs one kernel evaluation per pixel and landmark, far too
-much per frame. The warp is smooth, so we evaluate its displacement
-``f(x) - x`` on a coarse grid, upsample it with OpenCV's bicubic resize, and
-add back the identity. The coarse samples sit exactly where ``cv2.resize``
-reads them, so the upsampled field is a known cubic spline of the samples;
-a compactly supported correction (Wendland C2 kernels on the landmarks) then
-makes it exact at every landmark. Folds are found from the Jacobian of the
-coarse samples.
+much per frame. The warp is smooth away from the lips, so we evaluate its
+displacement ``f(x) - x`` on a coarse grid over the image and a fine grid
+over the lips, where it bends hardest, upsample both with OpenCV's bicubic
+resize and add back the identity. The samples sit exactly where
+``cv2.resize`` reads them, so the upsampled field is a known cubic spline of
+the samples; a compactly supported correction (Wendland C2 kernels on the
+landmarks) then makes it exact at every landmark. Folds are found from the
+Jacobian of the samples.
 """
 
 import cv2
 import numpy as np
 
-__all__ = ["coarse_grid", "dense_maps", "fast_maps", "fast_field_at", "jacobian_min", "DEFAULT_STEP"]
+__all__ = ["FastField", "dense_maps", "fast_maps", "fast_field_at", "jacobian_min", "DEFAULT_STEP"]
 
 DEFAULT_STEP = 8
 """Pixels between coarse samples."""
 
 _CUBIC_A = -0.75  # OpenCV's bicubic coefficient
-
-
-def coarse_grid(width, height, step=DEFAULT_STEP):
-    """Pixel positions of the coarse samples: ``(xs, ys)``.
-
-    With ``kx = ceil(width / step)`` samples across, sample k sits at
-    ``(k + 0.5) * width / kx - 0.5``, the position ``cv2.resize`` maps it to.
-    """
-    kx, ky = max(2, -(-width // step)), max(2, -(-height // step))
-    xs = (np.arange(kx) + 0.5) * width / kx - 0.5
-    ys = (np.arange(ky) + 0.5) * height / ky - 0.5
-    return xs, ys
-
-
 _IDENTITY = {}
 
 
@@ -44,6 +31,42 @@ def _identity(width, height):
         ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
         _IDENTITY[key] = np.dstack([xs, ys])
     return _IDENTITY[key]
+
+
+class _Grid:
+    """Displacement samples laid out where ``cv2.resize`` reads them, over a padded box.
+
+    The box is `pad` pixels larger than the region on every side, so the
+    clamped rim of the bicubic upsampling falls outside the region.
+    """
+
+    def __init__(self, warp, x0, y0, width, height, step, pad):
+        self.x0, self.y0 = x0 - pad, y0 - pad
+        self.width, self.height = width + 2 * pad, height + 2 * pad
+        self.pad, self.step = pad, step
+        kx, ky = max(2, -(-self.width // step)), max(2, -(-self.height // step))
+        self.xs = self.x0 + (np.arange(kx) + 0.5) * self.width / kx - 0.5
+        self.ys = self.y0 + (np.arange(ky) + 0.5) * self.height / ky - 0.5
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        grid = np.column_stack([gx.ravel(), gy.ravel()])
+        self.samples = (warp(grid, dtype=np.float32) - np.tile(grid, warp.n_warps)).reshape(ky, kx, -1)
+
+    def upsample(self, channels=slice(None)):
+        """Return the displacement at every pixel of the region (without the padding), float32."""
+        samples = np.ascontiguousarray(self.samples[..., channels], dtype=np.float32)
+        full = cv2.resize(samples, (self.width, self.height), interpolation=cv2.INTER_CUBIC)
+        p = self.pad
+        return full[p:self.height - p, p:self.width - p]
+
+    def at(self, points):
+        """Return the upsampled displacement at arbitrary points (as ``cv2.resize`` interpolates)."""
+        local = points - [self.x0, self.y0]
+        return _upsampled_at(self.samples, self.width, self.height, local)
+
+    def contains(self, points):
+        p = self.pad
+        return ((points[:, 0] >= self.x0 + p) & (points[:, 0] <= self.x0 + self.width - p - 1)
+                & (points[:, 1] >= self.y0 + p) & (points[:, 1] <= self.y0 + self.height - p - 1))
 
 
 def dense_maps(warp, width, height, *, rows=64):
@@ -67,7 +90,7 @@ def _cubic_weights(t):
 
 
 def _upsampled_at(samples, width, height, points):
-    """Bicubic value of the coarse `samples` (ky, kx, c) at pixel `points`, as ``cv2.resize`` computes it."""
+    """Bicubic value of `samples` (ky, kx, c) at `points` of a width x height image, as ``cv2.resize`` has it."""
     ky, kx = samples.shape[:2]
     sx = (points[:, 0] + 0.5) * kx / width - 0.5
     sy = (points[:, 1] + 0.5) * ky / height - 0.5
@@ -96,90 +119,151 @@ class _Correction:
         d = np.sqrt(((points[:, None] - self.centres[None]) ** 2).sum(axis=2)) / self.radius
         return _wendland(d) @ self.coefficients
 
-    def add_to(self, field):
+    def add_to(self, field, channels=slice(None)):
+        """Add the bumps (of the given channels) to a (height, width, c) field, in place."""
         height, width = field.shape[:2]
-        reach = int(np.ceil(self.radius))
-        for (cx, cy), (vx, vy) in zip(self.centres, self.coefficients, strict=True):
-            x0, x1 = max(0, int(cx) - reach), min(width, int(cx) + reach + 2)
-            y0, y1 = max(0, int(cy) - reach), min(height, int(cy) + reach + 2)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            dx = np.arange(x0, x1) - cx
-            dy = np.arange(y0, y1) - cy
-            bump = _wendland(np.sqrt(dx[None, :] ** 2 + dy[:, None] ** 2) / self.radius).astype(np.float32)
-            field[y0:y1, x0:x1, 0] += vx * bump
-            field[y0:y1, x0:x1, 1] += vy * bump
+        reach = int(np.ceil(self.radius)) + 1
+        offsets = np.arange(-reach, reach + 1)
+        # Every centre's square patch at once: (n, side, side) pixel positions.
+        px = np.floor(self.centres[:, 0]).astype(int)[:, None, None] + offsets[None, None, :]
+        py = np.floor(self.centres[:, 1]).astype(int)[:, None, None] + offsets[None, :, None]
+        px, py = np.broadcast_arrays(px, py)
+        d = np.hypot(px - self.centres[:, 0, None, None], py - self.centres[:, 1, None, None]) / self.radius
+        keep = (d < 1) & (px >= 0) & (px < width) & (py >= 0) & (py < height)
+        values = _wendland(d[keep])[:, None] * self.coefficients[np.nonzero(keep)[0]][:, channels]
+        np.add.at(field.reshape(-1, field.shape[2]), py[keep] * width + px[keep], values.astype(np.float32))
 
 
-_GRIDS = {}
+class FastField:
+    """A warp's field from samples at three densities, upsampled bicubically, exact at given points.
 
-
-def _grid_points(width, height, step):
-    key = (width, height, step)
-    if key not in _GRIDS:
-        xs, ys = coarse_grid(width, height, step)
-        gx, gy = np.meshgrid(xs, ys)
-        _GRIDS[key] = (np.column_stack([gx.ravel(), gy.ravel()]), (len(ys), len(xs)))
-    return _GRIDS[key]
-
-
-def _coarse_displacement(warp, width, height, step):
-    grid, shape = _grid_points(width, height, step)
-    return (warp(grid, dtype=np.float32) - grid).reshape(*shape, 2), grid
-
-
-def fast_maps(warp, width, height, *, step=DEFAULT_STEP, exact_at=None):
-    """Evaluate `warp` at every pixel by coarse sampling and bicubic upsampling.
+    The field is smooth far from the landmarks, bends more where they move
+    and most around the lips, so it is sampled every ``2 * step`` pixels over
+    the whole image, every `step` pixels over `region` and every `fine_step`
+    pixels over `fine_region`; each finer level replaces the coarser one
+    inside its box.
 
     Parameters
     ----------
     warp : RBFWarp
     width, height : int
+        The output image.
     step : int
-        Pixels between coarse samples.
+        Sample spacing (pixels) over `region`.
+    region : (x0, y0, x1, y1), optional
+        Where the landmarks move (default: the whole image).
+    fine_region : (x0, y0, x1, y1), optional
+        Where the warp bends hardest (around the lips).
+    fine_step : int
     exact_at : (n, 2) ndarray, optional
-        Points (normally the warp's centres) where the field is made exact
-        by a local correction.
+        Points where the field is made exact (normally the warp's centres);
+        those whose residual is below 1e-3 px are left alone.
+    """
+
+    def __init__(self, warp, width, height, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2,
+                 exact_at=None):
+        self.width, self.height, self.n_warps = width, height, warp.n_warps
+        self.levels = [(_Grid(warp, 0, 0, width, height, 2 * step, pad=2 * step), (0, 0, width, height))]
+        for box, spacing in ((region, step), (fine_region, fine_step)):
+            if box is None:
+                continue
+            x0, y0 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
+            x1, y1 = min(width, int(np.ceil(box[2]))), min(height, int(np.ceil(box[3])))
+            if x1 - x0 >= 4 and y1 - y0 >= 4:
+                self.levels.append((_Grid(warp, x0, y0, x1 - x0, y1 - y0, spacing, pad=2 * spacing), (x0, y0, x1, y1)))
+        self.correction = None
+        if exact_at is not None and len(exact_at):
+            points = np.asarray(exact_at, dtype=np.float64)
+            residual = (warp(points) - np.tile(points, warp.n_warps)) - self._displacement_at(points)
+            needed = np.abs(residual).max(axis=1) > 1e-3
+            if needed.any():
+                spacing = self.levels[-1][0].step
+                self.correction = _Correction(points[needed], residual[needed], radius=2.0 * spacing)
+
+    @property
+    def grids(self):
+        """The sample grids, coarsest first."""
+        return [grid for grid, _ in self.levels]
+
+    def _displacement_at(self, points):
+        value = self.levels[0][0].at(points)
+        for grid, _ in self.levels[1:]:
+            inside = grid.contains(points)
+            if inside.any():
+                value[inside] = grid.at(points[inside])
+        return value
+
+    def at(self, points):
+        """Return the continuous field at arbitrary `points` ((m, 2)), which :meth:`maps` samples.
+
+        Returns ``(m, 2k)`` for k warps sharing centres.
+        """
+        points = np.asarray(points, dtype=np.float64)
+        value = np.tile(points, self.n_warps) + self._displacement_at(points)
+        if self.correction is not None:
+            value = value + self.correction.at(points)
+        return value
+
+    def maps(self):
+        """Return the field at every pixel centre, ``(height, width, 2)`` float32, for ``cv2.remap``.
+
+        A list of k such fields for k warps sharing centres.
+        """
+        identity = _identity(self.width, self.height)
+        fields = []
+        for j in range(self.n_warps):
+            pair = slice(2 * j, 2 * j + 2)
+            field = np.ascontiguousarray(self.levels[0][0].upsample(pair))
+            for grid, (x0, y0, x1, y1) in self.levels[1:]:
+                field[y0:y1, x0:x1] = grid.upsample(pair)
+            if self.correction is not None:
+                self.correction.add_to(field, pair)
+            cv2.add(field, identity, dst=field)
+            fields.append(field)
+        return fields[0] if self.n_warps == 1 else fields
+
+
+def fast_maps(warp, width, height, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2, exact_at=None):
+    """Evaluate `warp` at every pixel: coarse samples everywhere, fine ones in `region`, bicubic upsampling.
+
+    See :class:`FastField` for the parameters.
 
     Returns
     -------
     field : (height, width, 2) float32 ndarray
         For ``cv2.remap`` (as its one two-channel map): the source position
         of every output pixel.
-    coarse : (ky, kx, 2) float ndarray
-        The coarse displacement samples (for :func:`jacobian_min`).
+    fast : FastField
+        The samples behind it (for :func:`jacobian_min`).
     """
-    coarse, _ = _coarse_displacement(warp, width, height, step)
-    field = cv2.resize(coarse.astype(np.float32), (width, height), interpolation=cv2.INTER_CUBIC)
-    np.add(field, _identity(width, height), out=field)
-    if exact_at is not None and len(exact_at):
-        _correction(warp, coarse, width, height, step, exact_at).add_to(field)
-    return field, coarse
+    fast = FastField(warp, width, height, step=step, region=region, fine_region=fine_region, fine_step=fine_step,
+                     exact_at=exact_at)
+    return fast.maps(), fast
 
 
-def _correction(warp, coarse, width, height, step, points):
-    points = np.asarray(points, dtype=np.float64)
-    residual = (warp(points) - points) - _upsampled_at(coarse, width, height, points)
-    return _Correction(points, residual, radius=2.0 * step)
+def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2,
+                  exact_at=None):
+    """Return the continuous field that :func:`fast_maps` samples, at any `points` ((m, 2))."""
+    fast = FastField(warp, width, height, step=step, region=region, fine_region=fine_region, fine_step=fine_step,
+                     exact_at=exact_at)
+    return fast.at(points)
 
 
-def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, exact_at=None):
-    """The continuous field that :func:`fast_maps` samples, evaluated at any `points` ((m, 2))."""
-    coarse, _ = _coarse_displacement(warp, width, height, step)
-    points = np.asarray(points, dtype=np.float64)
-    value = points + _upsampled_at(coarse, width, height, points)
-    if exact_at is not None and len(exact_at):
-        value = value + _correction(warp, coarse, width, height, step, exact_at).at(points)
-    return value
+def jacobian_min(grid):
+    """Smallest Jacobian determinant of ``x -> x + d(x)`` over a field's samples (all its warps).
 
-
-def jacobian_min(coarse, width, height, step=DEFAULT_STEP):
-    """Smallest Jacobian determinant of the map ``x -> x + d(x)`` over the coarse samples.
+    Parameters
+    ----------
+    grid : FastField or one of its grids
 
     A value <= 0 means the warp folds the image over itself there.
     """
-    xs, ys = coarse_grid(width, height, step)
-    ddx_dy, ddx_dx = np.gradient(coarse[..., 0], ys, xs)
-    ddy_dy, ddy_dx = np.gradient(coarse[..., 1], ys, xs)
-    det = (1 + ddx_dx) * (1 + ddy_dy) - ddx_dy * ddy_dx
-    return float(det.min())
+    grids = grid.grids if isinstance(grid, FastField) else [grid]
+    smallest = np.inf
+    for g in grids:
+        # Forward differences on the (uniform) sample grid.
+        d_dx = np.diff(g.samples, axis=1)[:-1] / (g.xs[1] - g.xs[0])
+        d_dy = np.diff(g.samples, axis=0)[:, :-1] / (g.ys[1] - g.ys[0])
+        det = (1 + d_dx[..., 0::2]) * (1 + d_dy[..., 1::2]) - d_dy[..., 0::2] * d_dx[..., 1::2]
+        smallest = min(smallest, float(det.min()))
+    return smallest

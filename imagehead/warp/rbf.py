@@ -25,8 +25,11 @@ class WarpError(InputError):
 # which is most of the cost of a warp field.
 def _thin_plate(r2, delta):
     # r^2 log r = r2 log(r2) / 2, with its limit 0 at r = 0.
-    tiny = np.finfo(r2.dtype).tiny
-    return 0.5 * r2 * np.log(np.maximum(r2, tiny))
+    out = np.maximum(r2, np.finfo(r2.dtype).tiny)
+    np.log(out, out=out)
+    out *= r2
+    out *= 0.5
+    return out
 
 
 def _inverse_multiquadric(r2, delta):
@@ -59,8 +62,8 @@ class RBFWarp:
     ----------
     centres : (n, 2) float ndarray
         The source points (where the kernels sit).
-    weights : (n, 2) float ndarray
-    affine : (3, 2) float ndarray
+    weights : (n, 2k) float ndarray
+    affine : (3, 2k) float ndarray
         Rows: constant, x, y.
     delta : (n,) float ndarray
         Per-centre kernel width (unused by 'tps').
@@ -77,8 +80,12 @@ class RBFWarp:
 
         Parameters
         ----------
-        src, dst : (n, 2) array_like
-            Corresponding points; at least three, not all on a line.
+        src : (n, 2) array_like
+            Where the kernels sit; at least three points, not all on a line.
+        dst : (n, 2) or (k, n, 2) array_like
+            Where each src point goes. With k sets, one solve gives k warps
+            that share their centres (and their kernel evaluations); calling
+            the result then returns ``(m, 2k)``: warp j in columns 2j, 2j+1.
         kernel : {'tps', 'inverse_multiquadric', 'multiquadric', 'gaussian'}
             Thesis table A.1. 'tps' is the thin-plate spline r^2 log r.
         mu : float
@@ -96,8 +103,10 @@ class RBFWarp:
         """
         src = np.asarray(src, dtype=np.float64)
         dst = np.asarray(dst, dtype=np.float64)
-        if src.ndim != 2 or src.shape[1] != 2 or src.shape != dst.shape or len(src) < 3:
+        if src.ndim != 2 or src.shape[1] != 2 or dst.shape[-2:] != src.shape or dst.ndim not in (2, 3) or len(src) < 3:
             raise WarpError(f"a warp needs matching (n, 2) point arrays with n >= 3, got {src.shape} and {dst.shape}")
+        if dst.ndim == 3:
+            dst = np.concatenate(list(dst), axis=1)  # (n, 2k)
         if kernel not in KERNELS:
             raise WarpError(f"unknown RBF kernel {kernel!r}; known: {', '.join(KERNELS)}")
         n = len(src)
@@ -109,6 +118,9 @@ class RBFWarp:
             j = int(np.argmin(off[i]))
             raise WarpError(f"landmarks {min(i, j)} and {max(i, j)} coincide at ({src[i, 0]:g}, {src[i, 1]:g}); "
                             "a warp cannot pull one point two ways")
+        spread = np.linalg.svd(src - src.mean(axis=0), compute_uv=False)
+        if spread[1] < 1e-6 * max(spread[0], 1.0):
+            raise WarpError("the landmarks are all on one line: a 2D warp needs them spread in both directions")
         delta = mu * nearest
         system = np.zeros((n + 3, n + 3))
         system[:n, :n] = KERNELS[kernel](r2, delta[None, :])
@@ -116,7 +128,7 @@ class RBFWarp:
         system[:n, n + 1:] = src
         system[n, :n] = 1.0
         system[n + 1:, :n] = src.T
-        rhs = np.zeros((n + 3, 2))
+        rhs = np.zeros((n + 3, dst.shape[1]))
         rhs[:n] = dst
         try:
             solution = np.linalg.solve(system, rhs)
@@ -135,7 +147,16 @@ class RBFWarp:
         """
         points = np.asarray(points, dtype=np.float64)
         p, c = points.astype(dtype), self.centres.astype(dtype)
-        r2 = (p[:, 0, None] - c[None, :, 0]) ** 2
-        r2 += (p[:, 1, None] - c[None, :, 1]) ** 2
+        # |p - c|^2 = |p|^2 + |c|^2 - 2 p.c: one matrix product instead of
+        # two broadcast subtractions, and the kernels work in place.
+        r2 = p @ (-2.0 * c.T)
+        r2 += (p * p).sum(axis=1)[:, None]
+        r2 += (c * c).sum(axis=1)[None, :]
+        np.maximum(r2, 0.0, out=r2)
         rbf = self._phi(r2, self.delta[None, :].astype(dtype)) @ self.weights.astype(dtype)
         return rbf + self.affine[0] + points @ self.affine[1:]
+
+    @property
+    def n_warps(self):
+        """How many warps share these centres."""
+        return self.weights.shape[1] // 2

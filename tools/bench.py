@@ -1,0 +1,203 @@
+"""Benchmarks of the 2D renderer, run on demand (not part of the test suite).
+
+    pip install '.[bench]' && python tools/bench.py [--quick] [--json results.json]
+
+Measures, on the bundled sample face:
+
+- the floor: two ``cv2.remap`` calls plus one blend, at 512 and 1024;
+- per-frame synthesis (warps + morph) over a ~10 s sentence, at 512 and 1024;
+- how far the fast warp field is from the exact dense field (px);
+- the same frames with scikit-image's PiecewiseAffineTransform and with
+  OpenCV's ThinPlateSplineShapeTransformer.warpImage on the same landmarks;
+- end to end (text to H.264 MP4) real-time factor for the 10 s sentence;
+- peak memory (RSS) for a 10 s and a 2 min utterance, each in a fresh process.
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import imagehead  # noqa: E402
+from imagehead.render.frames import FrameRenderer, blend_weight  # noqa: E402
+from imagehead.warp import FastField, RBFWarp, dense_maps  # noqa: E402
+
+TEN_SECONDS = ("The quick brown fox jumps over the lazy dog, and then the five boxing wizards jump quickly. "
+               "Pack my box with five dozen liquor jugs, said the baker, before we went home for the night.")
+
+
+def timed(function, repeat):
+    function()
+    start = time.perf_counter()
+    for _ in range(repeat):
+        function()
+    return (time.perf_counter() - start) / repeat
+
+
+def floor_ms(size, repeat=50):
+    image = cv2.resize(cv2.imread(str(ROOT / "sample_visemes" / "open.png")), (size, size))
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float32)
+    field = np.dstack([xs + 3 * np.sin(ys / 20), ys + 2 * np.cos(xs / 15)]).astype(np.float32)
+
+    def run():
+        a = cv2.remap(image, field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        b = cv2.remap(image, field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        cv2.addWeighted(a, 0.5, b, 0.5, 0.0)
+
+    return 1000 * timed(run, repeat)
+
+
+def synthesis_ms(track, visemes, size, frames):
+    renderer = FrameRenderer(visemes, track.model, size=(size, size))
+    for label in visemes.labels:
+        renderer.image(label)
+    picks = np.linspace(0, len(track) - 1, frames).astype(int)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        start = time.perf_counter()
+        for k in picks:
+            renderer.frame(track, k)
+    return 1000 * (time.perf_counter() - start) / len(picks)
+
+
+def used_warps(track, renderer, every=3):
+    """(frame geometry, [source labels]) of the warps the renderer makes, every few frames."""
+    targets = track.targets
+    out = []
+    for k in range(0, len(track), every):
+        t = track.times[k]
+        i = int(np.clip(np.searchsorted(targets.times, t, side="right") - 1, 0, len(targets) - 2))
+        first, second = targets.labels[i], targets.labels[i + 1]
+        alpha = 0.0 if first == second else blend_weight(track.params[k], targets.params[i], targets.params[i + 1])
+        labels = [first] if alpha < 0.002 else [second] if alpha > 0.998 else [first, second]
+        out.append((renderer.to_pixels(track.geometry(k)), labels, alpha))
+    return out
+
+
+def field_accuracy(track, visemes, every=3):
+    renderer = FrameRenderer(visemes, track.model)
+    maxima, means, landmark = [], [], []
+    for geometry, labels, _ in used_warps(track, renderer, every):
+        for label in labels:
+            source = renderer.geometries[label]
+            if np.array_equal(source, geometry):
+                continue
+            warp = RBFWarp.from_estimate(geometry, source)
+            moving, lips = renderer.regions(geometry)
+            fast = FastField(warp, renderer.width, renderer.height, region=moving, fine_region=lips,
+                             exact_at=geometry)
+            error = np.hypot(*(fast.maps() - dense_maps(warp, renderer.width, renderer.height)).transpose(2, 0, 1))
+            maxima.append(error.max())
+            means.append(error.mean())
+            landmark.append(np.abs(fast.at(geometry) - source).max())
+    maxima = np.array(maxima)
+    return {"warps": len(maxima), "mean_px": float(np.mean(means)), "median_max_px": float(np.median(maxima)),
+            "p90_max_px": float(np.percentile(maxima, 90)), "worst_max_px": float(maxima.max()),
+            "share_within_tenth_px": float(np.mean(maxima <= 0.1)), "landmark_max_px": float(max(landmark))}
+
+
+def baseline_ms(track, visemes, frames=12):
+    """Per-frame cost of the same two-image morph with other warpers (backward maps, same landmarks)."""
+    from skimage.transform import PiecewiseAffineTransform, warp
+
+    renderer = FrameRenderer(visemes, track.model)
+    cases = [case for case in used_warps(track, renderer, max(1, len(track) // frames)) if len(case[1]) == 2][:frames]
+    images = {label: renderer.image(label) for label in visemes.labels}
+    start = time.perf_counter()
+    for geometry, labels, alpha in cases:
+        out = []
+        for label in labels:
+            transform = PiecewiseAffineTransform()
+            transform.estimate(geometry, renderer.geometries[label])  # output -> source, as warp() wants
+            out.append(warp(images[label], transform, order=1, preserve_range=True).astype(np.uint8))
+        cv2.addWeighted(out[0], 1 - alpha, out[1], alpha, 0.0)
+    skimage_ms = 1000 * (time.perf_counter() - start) / len(cases)
+
+    start = time.perf_counter()
+    for geometry, labels, alpha in cases:
+        out = []
+        for label in labels:
+            tps = cv2.createThinPlateSplineShapeTransformer()
+            src = renderer.geometries[label].astype(np.float32).reshape(1, -1, 2)
+            dst = geometry.astype(np.float32).reshape(1, -1, 2)
+            matches = [cv2.DMatch(i, i, 0) for i in range(src.shape[1])]
+            # warpImage maps the image by the transformation estimated from target to source.
+            tps.estimateTransformation(dst, src, matches)
+            out.append(tps.warpImage(images[label]))
+        cv2.addWeighted(out[0], 1 - alpha, out[1], alpha, 0.0)
+    opencv_ms = 1000 * (time.perf_counter() - start) / len(cases)
+    return skimage_ms, opencv_ms
+
+
+def end_to_end(text, output):
+    start = time.perf_counter()
+    summary = imagehead.say(text, output)
+    seconds = time.perf_counter() - start
+    return summary.duration / seconds, summary
+
+
+def peak_memory_mb(text, output):
+    code = ("import resource, warnings, imagehead; warnings.simplefilter('ignore');"
+            f"s = imagehead.say({text!r}, {str(output)!r});"
+            "print(s.duration, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    duration, rss = map(float, done.stdout.split())
+    return duration, rss
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="Skip the 2 min memory run and the baselines.")
+    parser.add_argument("--json", type=Path, help="Also write the figures here.")
+    parser.add_argument("--out", type=Path, default=Path("/tmp"), help="Where the benchmark videos go.")
+    args = parser.parse_args()
+    results = {}
+    visemes = imagehead.load_visemes()
+    utterance = imagehead.utterance_from_text(TEN_SECONDS)
+    track = imagehead.animate(utterance, visemes)
+    print(f"sentence: {utterance.duration:.1f} s, {len(track)} frames at 25 fps")
+    with threadpool_limits(1, user_api="blas"):
+        for size in (512, 1024):
+            floor = floor_ms(size)
+            synthesis = synthesis_ms(track, visemes, size, frames=60 if size == 512 else 30)
+            results[f"floor_ms_{size}"], results[f"synthesis_ms_{size}"] = floor, synthesis
+            print(f"{size}x{size}: floor (2 remaps + blend) {floor:.2f} ms, synthesis {synthesis:.2f} ms a frame "
+                  f"= {synthesis / floor:.2f}x the floor, {1000 / synthesis:.0f} frames/s")
+        accuracy = field_accuracy(track, visemes)
+        results["field_accuracy_512"] = accuracy
+        print("fast field vs exact at 512 over {warps} warps: mean {mean_px:.3f} px, per-warp max: median "
+              "{median_max_px:.3f}, 90th percentile {p90_max_px:.3f}, worst {worst_max_px:.2f} px; "
+              "{share_within_tenth_px:.0%} of warps within 0.1 px everywhere; at the landmarks {landmark_max_px:.1e} px"
+              .format(**accuracy))
+        if not args.quick:
+            skimage_ms, opencv_ms = baseline_ms(track, visemes)
+            results["skimage_piecewise_affine_ms_512"], results["opencv_tps_ms_512"] = skimage_ms, opencv_ms
+            print(f"same morph with scikit-image PiecewiseAffineTransform: {skimage_ms:.1f} ms a frame; "
+                  f"with OpenCV ThinPlateSplineShapeTransformer.warpImage: {opencv_ms:.1f} ms a frame")
+    factor, summary = end_to_end(TEN_SECONDS, args.out / "bench_10s.mp4")
+    results["end_to_end_realtime_10s"] = factor
+    print(f"end to end, text to MP4 (512x512): {factor:.1f}x real time ({summary})")
+    duration, rss = peak_memory_mb(TEN_SECONDS, args.out / "bench_mem_10s.mp4")
+    results["peak_rss_mb_10s"] = rss
+    print(f"peak memory, {duration:.0f} s utterance: {rss:.0f} MB")
+    if not args.quick:
+        long_text = " ".join([TEN_SECONDS] * 12)
+        duration, rss_long = peak_memory_mb(long_text, args.out / "bench_mem_2min.mp4")
+        results["peak_rss_mb_2min"] = rss_long
+        print(f"peak memory, {duration:.0f} s utterance: {rss_long:.0f} MB = {rss_long / rss:.2f}x the 10 s run")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
