@@ -7,7 +7,7 @@ import imagehead
 from imagehead import InputError
 from imagehead.render import FrameRenderer, output_size
 from imagehead.render.frames import blend_weight
-from imagehead.warp import KERNELS, FastField, RBFWarp, WarpError, dense_maps, jacobian_min
+from imagehead.warp import KERNELS, FastField, RBFWarp, WarpError, Window, dense_maps, jacobian_min
 
 
 @pytest.mark.parametrize("kernel", sorted(KERNELS))
@@ -76,14 +76,22 @@ def face_warp():
 def test_fast_field_is_close_to_the_exact_field_and_exact_at_the_landmarks(face_warp):
     renderer, geometry, warp = face_warp
     moving, lips = renderer.regions(geometry)
-    fast = FastField(warp, 512, 512, region=moving, fine_region=lips, exact_at=geometry)
-    error = np.hypot(*(fast.maps() - dense_maps(warp, 512, 512)).transpose(2, 0, 1))
-    assert error.mean() < 0.02 and error.max() < 0.1
+    window = Window(moving, renderer.feather, 512, 512)
+    fast = FastField(warp, 512, 512, window=window, fine_region=lips, exact_at=geometry)
+    exact = dense_maps(warp, 512, 512, window=window)
+    error = np.hypot(*(fast.maps() - exact).transpose(2, 0, 1))
+    assert error.mean() < 0.01 and error.max() < 0.1
     assert np.abs(fast.at(geometry) - renderer.geometries["rest"]).max() < 2e-3
     # Without the lip level the field is visibly worse: the levels matter.
-    coarse = FastField(warp, 512, 512, region=moving)
-    assert np.hypot(*(coarse.maps() - dense_maps(warp, 512, 512)).transpose(2, 0, 1)).max() > error.max()
+    coarse = FastField(warp, 512, 512, window=window)
+    assert np.hypot(*(coarse.maps() - exact).transpose(2, 0, 1)).max() > error.max()
     assert jacobian_min(fast) > 0
+    # Outside the window the image does not move at all.
+    x0, y0, x1, y1 = window.outer
+    identity = np.dstack(np.meshgrid(np.arange(512), np.arange(512))).astype(np.float32)
+    outside = np.ones((512, 512), bool)
+    outside[y0:y1, x0:x1] = False
+    assert np.array_equal(fast.maps()[outside], identity[outside])
 
 
 def test_folds_are_detected():

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 import imagehead  # noqa: E402
 from imagehead.render.frames import FrameRenderer, blend_weight  # noqa: E402
-from imagehead.warp import FastField, RBFWarp, dense_maps  # noqa: E402
+from imagehead.warp import FastField, RBFWarp, Window, dense_maps  # noqa: E402
 
 TEN_SECONDS = ("The quick brown fox jumps over the lazy dog, and then the five boxing wizards jump quickly. "
                "Pack my box with five dozen liquor jugs, said the baker, before we went home for the night.")
@@ -85,8 +85,9 @@ def used_warps(track, renderer, every=3):
 
 
 def field_accuracy(track, visemes, every=3):
+    """The fast field against the exact one (same window) over the warps a render makes."""
     renderer = FrameRenderer(visemes, track.model)
-    maxima, means, landmark = [], [], []
+    maxima, means, landmark, window_shift = [], [], [], []
     for geometry, labels, _ in used_warps(track, renderer, every):
         for label in labels:
             source = renderer.geometries[label]
@@ -94,16 +95,21 @@ def field_accuracy(track, visemes, every=3):
                 continue
             warp = RBFWarp.from_estimate(geometry, source)
             moving, lips = renderer.regions(geometry)
-            fast = FastField(warp, renderer.width, renderer.height, region=moving, fine_region=lips,
+            window = Window(moving, renderer.feather, renderer.width, renderer.height)
+            fast = FastField(warp, renderer.width, renderer.height, window=window, fine_region=lips,
                              exact_at=geometry)
-            error = np.hypot(*(fast.maps() - dense_maps(warp, renderer.width, renderer.height)).transpose(2, 0, 1))
+            exact = dense_maps(warp, renderer.width, renderer.height, window=window)
+            error = np.hypot(*(fast.maps() - exact).transpose(2, 0, 1))
             maxima.append(error.max())
             means.append(error.mean())
             landmark.append(np.abs(fast.at(geometry) - source).max())
+            unwindowed = dense_maps(warp, renderer.width, renderer.height)
+            window_shift.append(np.hypot(*(unwindowed - exact).transpose(2, 0, 1)).max())
     maxima = np.array(maxima)
     return {"warps": len(maxima), "mean_px": float(np.mean(means)), "median_max_px": float(np.median(maxima)),
             "p90_max_px": float(np.percentile(maxima, 90)), "worst_max_px": float(maxima.max()),
-            "share_within_tenth_px": float(np.mean(maxima <= 0.1)), "landmark_max_px": float(max(landmark))}
+            "share_within_tenth_px": float(np.mean(maxima <= 0.1)), "landmark_max_px": float(max(landmark)),
+            "window_vs_plain_rbf_max_px": float(np.max(window_shift))}
 
 
 def baseline_ms(track, visemes, frames=12):
@@ -177,7 +183,8 @@ def main():
         results["field_accuracy_512"] = accuracy
         print("fast field vs exact at 512 over {warps} warps: mean {mean_px:.3f} px, per-warp max: median "
               "{median_max_px:.3f}, 90th percentile {p90_max_px:.3f}, worst {worst_max_px:.2f} px; "
-              "{share_within_tenth_px:.0%} of warps within 0.1 px everywhere; at the landmarks {landmark_max_px:.1e} px"
+              "{share_within_tenth_px:.0%} of warps within 0.1 px everywhere; at the landmarks {landmark_max_px:.1e} px; "
+              "the window moves the field at most {window_vs_plain_rbf_max_px:.2f} px from the plain RBF"
               .format(**accuracy))
         if not args.quick:
             skimage_ms, opencv_ms = baseline_ms(track, visemes)

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..warp import DEFAULT_STEP, FastField, RBFWarp, jacobian_min
+from ..warp import DEFAULT_STEP, FastField, RBFWarp, Window, jacobian_min
 
 __all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size"]
 
@@ -106,7 +106,7 @@ class FrameRenderer:
     step : int
         Coarse-grid spacing of the fast warp field, in output pixels.
     fine_step : int
-        Its spacing around the lips (the image's far parts get 2 * step).
+        Its spacing around the lips.
     check_folds : bool
         Record in :attr:`folds` every frame whose warp folds the image;
         :meth:`fold_warning` summarises them.
@@ -116,6 +116,7 @@ class FrameRenderer:
         self.width, self.height = size or (visemes.width, visemes.height)
         self.scale = np.array([self.width / visemes.width, self.height / visemes.height])
         self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
+        self.feather = 4 * step
         lips = np.array([g in ("outer_lip", "inner_lip") for g in visemes.groups])
         self._moving = ~visemes.fixed
         self._lips = lips if lips.any() else self._moving
@@ -133,13 +134,15 @@ class FrameRenderer:
         self.folds = []  # (frame, labels, smallest Jacobian) of every warp that folds
 
     def regions(self, geometry):
-        """Boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
+        """Return boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
 
         Both cover the frame's geometry and every viseme's, since each warp
-        bends between the two.
+        bends between the two. The warps act fully in the first box and fade
+        out over :attr:`feather` pixels around it; the image outside stays
+        exactly as it is.
         """
         boxes = []
-        for mask, margin in ((self._moving, 4 * self.step), (self._lips, 2 * self.step)):
+        for mask, margin in ((self._moving, 2 * self.step), (self._lips, 2 * self.step)):
             points = np.vstack([geometry[mask], self._extent[mask.tobytes()]])
             boxes.append((*(points.min(axis=0) - margin), *(points.max(axis=0) + margin)))
         return boxes
@@ -175,14 +178,20 @@ class FrameRenderer:
         warp = RBFWarp.from_estimate(geometry, np.stack([self.geometries[labels[k]] for k in todo]),
                                      kernel=self.kernel)
         moving, lips = self.regions(geometry)
-        fast = FastField(warp, self.width, self.height, step=self.step, region=moving, fine_region=lips,
-                         fine_step=self.fine_step, exact_at=geometry)
-        fields = fast.maps()
+        fast = FastField(warp, self.width, self.height, step=self.step, window=Window(moving, self.feather,
+                         self.width, self.height), fine_region=lips, fine_step=self.fine_step, exact_at=geometry)
+        fields, (x0, y0) = fast.active_maps()
         fields = [fields] if len(todo) == 1 else fields
         if self.check_folds:
             self._check_folds(fast, [labels[k] for k in todo], labels, frame)
         for k, field in zip(todo, fields, strict=True):
-            out[k] = cv2.remap(self.image(labels[k]), field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            # Outside the window nothing moves: only the active area is remapped.
+            image = self.image(labels[k])
+            warped = image.copy()
+            height, width = field.shape[:2]
+            warped[y0:y0 + height, x0:x0 + width] = cv2.remap(image, field, None, cv2.INTER_LINEAR,
+                                                              borderMode=cv2.BORDER_REPLICATE)
+            out[k] = warped
         return out
 
     def _check_folds(self, fast, warped, labels, frame):

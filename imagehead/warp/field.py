@@ -1,10 +1,12 @@
 """Evaluating a warp over every pixel, fast, and checking it does not fold.
 
 The exact field costs one kernel evaluation per pixel and landmark, far too
-much per frame. The warp is smooth away from the lips, so we evaluate its
-displacement ``f(x) - x`` on a coarse grid over the image and a fine grid
-over the lips, where it bends hardest, upsample both with OpenCV's bicubic
-resize and add back the identity. The samples sit exactly where
+much per frame. A warp between two visemes acts only where landmarks move,
+so its displacement ``f(x) - x`` is weighted by a feathered window around
+them (outside it the image stays exactly still, anchors or not); inside, the
+displacement is sampled on a coarse grid and, around the lips where it bends
+hardest, on a fine one, upsampled with OpenCV's bicubic resize, and added
+back to the identity. The samples sit exactly where
 ``cv2.resize`` reads them, so the upsampled field is a known cubic spline of
 the samples; a compactly supported correction (Wendland C2 kernels on the
 landmarks) then makes it exact at every landmark. Folds are found from the
@@ -14,7 +16,7 @@ Jacobian of the samples.
 import cv2
 import numpy as np
 
-__all__ = ["FastField", "dense_maps", "fast_maps", "fast_field_at", "jacobian_min", "DEFAULT_STEP"]
+__all__ = ["FastField", "Window", "dense_maps", "fast_maps", "fast_field_at", "jacobian_min", "DEFAULT_STEP"]
 
 DEFAULT_STEP = 8
 """Pixels between coarse samples."""
@@ -33,6 +35,33 @@ def _identity(width, height):
     return _IDENTITY[key]
 
 
+class Window:
+    """Where a warp acts: fully inside `box`, fading to nothing over `feather` pixels around it.
+
+    The weight is a product of smoothstep ramps in x and y; the displacement
+    of the warp is multiplied by it. Outside ``box`` grown by ``feather`` the
+    image does not move at all, however far the RBF's influence reaches.
+    """
+
+    def __init__(self, box, feather, width, height):
+        self.box = tuple(float(v) for v in box)
+        self.feather = float(feather)
+        x0, y0, x1, y1 = self.box
+        f = self.feather
+        self.outer = (max(0, int(np.floor(x0 - f))), max(0, int(np.floor(y0 - f))),
+                      min(width, int(np.ceil(x1 + f)) + 1), min(height, int(np.ceil(y1 + f)) + 1))
+
+    @staticmethod
+    def _ramp(v, lo, hi, f):
+        t = np.clip(np.minimum(v - (lo - f), (hi + f) - v) / f, 0.0, 1.0)
+        return t * t * (3.0 - 2.0 * t)
+
+    def __call__(self, points):
+        """Return the weight (in [0, 1]) at ``(n, 2)`` points."""
+        x0, y0, x1, y1 = self.box
+        return self._ramp(points[:, 0], x0, x1, self.feather) * self._ramp(points[:, 1], y0, y1, self.feather)
+
+
 class _Grid:
     """Displacement samples laid out where ``cv2.resize`` reads them, over a padded box.
 
@@ -40,7 +69,7 @@ class _Grid:
     clamped rim of the bicubic upsampling falls outside the region.
     """
 
-    def __init__(self, warp, x0, y0, width, height, step, pad):
+    def __init__(self, warp, x0, y0, width, height, step, pad, window=None):
         self.x0, self.y0 = x0 - pad, y0 - pad
         self.width, self.height = width + 2 * pad, height + 2 * pad
         self.pad, self.step = pad, step
@@ -49,7 +78,10 @@ class _Grid:
         self.ys = self.y0 + (np.arange(ky) + 0.5) * self.height / ky - 0.5
         gx, gy = np.meshgrid(self.xs, self.ys)
         grid = np.column_stack([gx.ravel(), gy.ravel()])
-        self.samples = (warp(grid, dtype=np.float32) - np.tile(grid, warp.n_warps)).reshape(ky, kx, -1)
+        displacement = warp(grid, dtype=np.float32) - np.tile(grid, warp.n_warps)
+        if window is not None:
+            displacement *= window(grid)[:, None]
+        self.samples = displacement.reshape(ky, kx, -1)
 
     def upsample(self, channels=slice(None)):
         """Return the displacement at every pixel of the region (without the padding), float32."""
@@ -69,14 +101,22 @@ class _Grid:
                 & (points[:, 1] >= self.y0 + p) & (points[:, 1] <= self.y0 + self.height - p - 1))
 
 
-def dense_maps(warp, width, height, *, rows=64):
-    """Evaluate `warp` exactly (double precision) at every pixel centre: ``(height, width, 2)`` float64."""
+def dense_maps(warp, width, height, *, window=None, rows=64):
+    """Evaluate `warp` exactly (double precision) at every pixel centre: ``(height, width, 2)`` float64.
+
+    With a :class:`Window`, the displacement is weighted by it, as
+    :class:`FastField` does.
+    """
     field = np.empty((height, width, 2))
     xs = np.arange(width, dtype=np.float64)
     for top in range(0, height, rows):
         ys = np.arange(top, min(top + rows, height), dtype=np.float64)
         gx, gy = np.meshgrid(xs, ys)
-        field[top:top + len(ys)] = warp(np.column_stack([gx.ravel(), gy.ravel()])).reshape(len(ys), width, 2)
+        points = np.column_stack([gx.ravel(), gy.ravel()])
+        moved = warp(points)[:, :2]
+        if window is not None:
+            moved = points + (moved - points) * window(points)[:, None]
+        field[top:top + len(ys)] = moved.reshape(len(ys), width, 2)
     return field
 
 
@@ -119,29 +159,27 @@ class _Correction:
         d = np.sqrt(((points[:, None] - self.centres[None]) ** 2).sum(axis=2)) / self.radius
         return _wendland(d) @ self.coefficients
 
-    def add_to(self, field, channels=slice(None)):
-        """Add the bumps (of the given channels) to a (height, width, c) field, in place."""
+    def add_to(self, field, channels=slice(None), origin=(0, 0)):
+        """Add the bumps (of the given channels) to a (height, width, c) field, in place.
+
+        The field's pixel (0, 0) is the image's pixel `origin`.
+        """
         height, width = field.shape[:2]
+        centres = self.centres - np.asarray(origin, dtype=np.float64)
         reach = int(np.ceil(self.radius)) + 1
         offsets = np.arange(-reach, reach + 1)
         # Every centre's square patch at once: (n, side, side) pixel positions.
-        px = np.floor(self.centres[:, 0]).astype(int)[:, None, None] + offsets[None, None, :]
-        py = np.floor(self.centres[:, 1]).astype(int)[:, None, None] + offsets[None, :, None]
+        px = np.floor(centres[:, 0]).astype(int)[:, None, None] + offsets[None, None, :]
+        py = np.floor(centres[:, 1]).astype(int)[:, None, None] + offsets[None, :, None]
         px, py = np.broadcast_arrays(px, py)
-        d = np.hypot(px - self.centres[:, 0, None, None], py - self.centres[:, 1, None, None]) / self.radius
+        d = np.hypot(px - centres[:, 0, None, None], py - centres[:, 1, None, None]) / self.radius
         keep = (d < 1) & (px >= 0) & (px < width) & (py >= 0) & (py < height)
         values = _wendland(d[keep])[:, None] * self.coefficients[np.nonzero(keep)[0]][:, channels]
         np.add.at(field.reshape(-1, field.shape[2]), py[keep] * width + px[keep], values.astype(np.float32))
 
 
 class FastField:
-    """A warp's field from samples at three densities, upsampled bicubically, exact at given points.
-
-    The field is smooth far from the landmarks, bends more where they move
-    and most around the lips, so it is sampled every ``2 * step`` pixels over
-    the whole image, every `step` pixels over `region` and every `fine_step`
-    pixels over `fine_region`; each finer level replaces the coarser one
-    inside its box.
+    """A warp's field from samples at two densities, upsampled bicubically, exact at given points.
 
     Parameters
     ----------
@@ -149,36 +187,48 @@ class FastField:
     width, height : int
         The output image.
     step : int
-        Sample spacing (pixels) over `region`.
-    region : (x0, y0, x1, y1), optional
-        Where the landmarks move (default: the whole image).
+        Sample spacing (pixels) over the area the warp acts on.
+    window : Window, optional
+        Where the warp acts; the field is the identity outside
+        ``window.outer``. Default: the whole image, unweighted.
     fine_region : (x0, y0, x1, y1), optional
-        Where the warp bends hardest (around the lips).
+        Where the warp bends hardest (around the lips), sampled every
+        `fine_step` pixels; clipped to the active area.
     fine_step : int
     exact_at : (n, 2) ndarray, optional
         Points where the field is made exact (normally the warp's centres);
         those whose residual is below 1e-3 px are left alone.
     """
 
-    def __init__(self, warp, width, height, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2,
+    def __init__(self, warp, width, height, *, step=DEFAULT_STEP, window=None, fine_region=None, fine_step=2,
                  exact_at=None):
-        self.width, self.height, self.n_warps = width, height, warp.n_warps
-        self.levels = [(_Grid(warp, 0, 0, width, height, 2 * step, pad=2 * step), (0, 0, width, height))]
-        for box, spacing in ((region, step), (fine_region, fine_step)):
-            if box is None:
-                continue
-            x0, y0 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
-            x1, y1 = min(width, int(np.ceil(box[2]))), min(height, int(np.ceil(box[3])))
+        self.width, self.height, self.n_warps, self.window = width, height, warp.n_warps, window
+        ax0, ay0, ax1, ay1 = window.outer if window is not None else (0, 0, width, height)
+        self.active = (ax0, ay0, ax1, ay1)
+        self.levels = [(_Grid(warp, ax0, ay0, ax1 - ax0, ay1 - ay0, step, pad=2 * step, window=window),
+                        self.active)]
+        if fine_region is not None:
+            x0, y0 = max(ax0, int(np.floor(fine_region[0]))), max(ay0, int(np.floor(fine_region[1])))
+            x1, y1 = min(ax1, int(np.ceil(fine_region[2]))), min(ay1, int(np.ceil(fine_region[3])))
             if x1 - x0 >= 4 and y1 - y0 >= 4:
-                self.levels.append((_Grid(warp, x0, y0, x1 - x0, y1 - y0, spacing, pad=2 * spacing), (x0, y0, x1, y1)))
+                self.levels.append((_Grid(warp, x0, y0, x1 - x0, y1 - y0, fine_step, pad=2 * fine_step,
+                                          window=window), (x0, y0, x1, y1)))
         self.correction = None
         if exact_at is not None and len(exact_at):
             points = np.asarray(exact_at, dtype=np.float64)
-            residual = (warp(points) - np.tile(points, warp.n_warps)) - self._displacement_at(points)
+            points = points[self._inside_active(points)]
+            exact = warp(points) - np.tile(points, warp.n_warps)
+            if window is not None:
+                exact *= window(points)[:, None]
+            residual = exact - self._displacement_at(points)
             needed = np.abs(residual).max(axis=1) > 1e-3
             if needed.any():
                 spacing = self.levels[-1][0].step
                 self.correction = _Correction(points[needed], residual[needed], radius=2.0 * spacing)
+
+    def _inside_active(self, points):
+        x0, y0, x1, y1 = self.active
+        return (points[:, 0] >= x0) & (points[:, 0] <= x1 - 1) & (points[:, 1] >= y0) & (points[:, 1] <= y1 - 1)
 
     @property
     def grids(self):
@@ -186,8 +236,8 @@ class FastField:
         return [grid for grid, _ in self.levels]
 
     def _displacement_at(self, points):
-        value = self.levels[0][0].at(points)
-        for grid, _ in self.levels[1:]:
+        value = np.zeros((len(points), 2 * self.n_warps))
+        for grid, _ in self.levels:
             inside = grid.contains(points)
             if inside.any():
                 value[inside] = grid.at(points[inside])
@@ -204,26 +254,45 @@ class FastField:
             value = value + self.correction.at(points)
         return value
 
+    def active_maps(self):
+        """Return the field over the active area only, and where that area starts.
+
+        Returns
+        -------
+        fields : (h, w, 2) float32 ndarray, or a list of k of them
+            For ``cv2.remap``: the source position of each pixel of the area.
+        origin : (int, int)
+            The area's top-left pixel (x, y) in the output image.
+        """
+        x0, y0, x1, y1 = self.active
+        identity = _identity(self.width, self.height)[y0:y1, x0:x1]
+        fields = []
+        for j in range(self.n_warps):
+            pair = slice(2 * j, 2 * j + 2)
+            field = np.ascontiguousarray(self.levels[0][0].upsample(pair))
+            for grid, (gx0, gy0, gx1, gy1) in self.levels[1:]:
+                field[gy0 - y0:gy1 - y0, gx0 - x0:gx1 - x0] = grid.upsample(pair)
+            if self.correction is not None:
+                self.correction.add_to(field, pair, origin=(x0, y0))
+            cv2.add(field, identity, dst=field)
+            fields.append(field)
+        return (fields[0] if self.n_warps == 1 else fields), (x0, y0)
+
     def maps(self):
         """Return the field at every pixel centre, ``(height, width, 2)`` float32, for ``cv2.remap``.
 
         A list of k such fields for k warps sharing centres.
         """
-        identity = _identity(self.width, self.height)
-        fields = []
-        for j in range(self.n_warps):
-            pair = slice(2 * j, 2 * j + 2)
-            field = np.ascontiguousarray(self.levels[0][0].upsample(pair))
-            for grid, (x0, y0, x1, y1) in self.levels[1:]:
-                field[y0:y1, x0:x1] = grid.upsample(pair)
-            if self.correction is not None:
-                self.correction.add_to(field, pair)
-            cv2.add(field, identity, dst=field)
-            fields.append(field)
-        return fields[0] if self.n_warps == 1 else fields
+        active, (x0, y0) = self.active_maps()
+        out = []
+        for field in (active if self.n_warps > 1 else [active]):
+            full = _identity(self.width, self.height).copy()
+            full[y0:y0 + field.shape[0], x0:x0 + field.shape[1]] = field
+            out.append(full)
+        return out[0] if self.n_warps == 1 else out
 
 
-def fast_maps(warp, width, height, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2, exact_at=None):
+def fast_maps(warp, width, height, *, step=DEFAULT_STEP, window=None, fine_region=None, fine_step=2, exact_at=None):
     """Evaluate `warp` at every pixel: coarse samples everywhere, fine ones in `region`, bicubic upsampling.
 
     See :class:`FastField` for the parameters.
@@ -236,15 +305,15 @@ def fast_maps(warp, width, height, *, step=DEFAULT_STEP, region=None, fine_regio
     fast : FastField
         The samples behind it (for :func:`jacobian_min`).
     """
-    fast = FastField(warp, width, height, step=step, region=region, fine_region=fine_region, fine_step=fine_step,
+    fast = FastField(warp, width, height, step=step, window=window, fine_region=fine_region, fine_step=fine_step,
                      exact_at=exact_at)
     return fast.maps(), fast
 
 
-def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, region=None, fine_region=None, fine_step=2,
+def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, window=None, fine_region=None, fine_step=2,
                   exact_at=None):
     """Return the continuous field that :func:`fast_maps` samples, at any `points` ((m, 2))."""
-    fast = FastField(warp, width, height, step=step, region=region, fine_region=fine_region, fine_step=fine_step,
+    fast = FastField(warp, width, height, step=step, window=window, fine_region=fine_region, fine_step=fine_step,
                      exact_at=exact_at)
     return fast.at(points)
 
