@@ -133,16 +133,12 @@ class VisemeSet:
 
 def sample_visemes_path():
     """Return the directory of the bundled sample face."""
-    from importlib import resources
-
-    try:
-        installed = resources.files("imagehead.sample_visemes")
-        if installed.joinpath("visemes.json").is_file():
-            return Path(str(installed))
-    except ModuleNotFoundError:
-        pass
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "sample_visemes"  # pip installs it inside the package
+    if (installed / "visemes.json").is_file():
+        return installed
     # Running from a source checkout: the folder at the top of the repository.
-    return Path(__file__).resolve().parents[2] / "sample_visemes"
+    return package.parent / "sample_visemes"
 
 
 def _fail(where, message):
