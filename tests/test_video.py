@@ -244,3 +244,14 @@ def test_folds_are_reported_with_frame_and_viseme_pair(tmp_path):
     assert len(folds) == 1 and summary.folds >= 1
     assert re.search(r"\d+ frame\(s\) fold the image; the worst is frame \d+, between visemes '\w+' and '\w+'",
                      str(folds[0].message))
+
+
+def test_the_installed_command_finds_the_sample_face(tmp_path):
+    import shutil
+    import sys
+
+    command = [shutil.which("imagehead")] if shutil.which("imagehead") else [sys.executable, "-m", "imagehead"]
+    done = subprocess.run([*command, "say", "hi there", "-o", "hi.mp4", "--size", "96"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "Video: h264" in probe(tmp_path / "hi.mp4")
