@@ -16,6 +16,18 @@ def _oiio():
     return OpenImageIO
 
 
+def _open(path):
+    """Open an image file for reading with OpenImageIO, or raise InputError."""
+    oiio = _oiio()
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"image {str(path)!r} does not exist")
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+    return image
+
+
 def image_size(path):
     """Return ``(width, height, channels)`` of an image file without reading its pixels.
 
@@ -24,13 +36,7 @@ def image_size(path):
     InputError
         If the file is missing or not an image OpenImageIO can read.
     """
-    oiio = _oiio()
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"image {str(path)!r} does not exist")
-    image = oiio.ImageInput.open(str(path))
-    if image is None:
-        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+    image = _open(path)
     spec = image.spec()
     image.close()
     return spec.width, spec.height, spec.nchannels
@@ -38,10 +44,7 @@ def image_size(path):
 
 def image_bits(path):
     """Return the bits per channel an image file stores (8, 16, 32; 16 for half float)."""
-    oiio = _oiio()
-    image = oiio.ImageInput.open(str(path))
-    if image is None:
-        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+    image = _open(path)
     bits = image.spec().format.size() * 8
     image.close()
     return bits
@@ -58,12 +61,7 @@ def read_image(path):
     image : (H, W, 3) float32 ndarray
     """
     oiio = _oiio()
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"image {str(path)!r} does not exist")
-    image = oiio.ImageInput.open(str(path))
-    if image is None:
-        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+    image = _open(path)
     pixels = image.read_image(oiio.FLOAT)
     image.close()
     if pixels is None:
