@@ -6,6 +6,7 @@ and phone-to-viseme maps), :mod:`imagehead.shape` (the PCA shape model),
 :mod:`imagehead.trajectory` (targets and engines, giving a :class:`Track`).
 """
 
+from . import cues
 from .animate import animate, shape_model
 from .errors import ImageheadError, InputError, MissingDependencyError
 from .pipeline import Summary, render_timings, say, sync, synthesize
@@ -27,5 +28,5 @@ __all__ = [
     "ImageheadError", "InputError", "MissingDependencyError", "Utterance",
     "utterance_from_text", "utterance_from_audio", "utterance_from_timings",
     "read_timings", "write_timings", "VisemeSet", "load_visemes", "ShapeModel", "shape_model", "Track",
-    "animate", "say", "sync", "render_timings", "synthesize", "Summary", "__version__",
+    "animate", "say", "sync", "render_timings", "synthesize", "Summary", "cues", "__version__",
 ]

@@ -103,7 +103,7 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
     track = animate(utterance, visemes, engine=engine, fps=fps, variance=variance)
     n = len(track)
     if kind == "track":
-        write_track(track, output, landmark_names=visemes.names)
+        write_track(track, output, landmark_names=visemes.names, viseme_labels=visemes.labels)
         return Summary(Path(output), kind, n, track.fps, n / track.fps, None, engine, len(utterance),
                        time.perf_counter() - started)
     renderer = FrameRenderer(visemes, track.model, size=(width, height), kernel=kernel)

@@ -12,6 +12,7 @@ import click
 
 from .. import __version__
 from ..errors import ImageheadError
+from .cues_cmd import cues
 from .inspect_cmd import inspect
 from .phones import phones
 from .plot import plot
@@ -55,5 +56,5 @@ def main(verbose, quiet):
     logging.basicConfig(level=level, format="imagehead: %(message)s")
 
 
-for command in (say_command, sync_command, render_command, phones, inspect, plot):
+for command in (say_command, sync_command, render_command, phones, cues, inspect, plot):
     main.add_command(command)

@@ -199,29 +199,32 @@ class FrameSequenceSink:
         return [self.directory / (self.pattern % k) for k in range(self.written)]
 
 
-def write_track(track, path, *, landmark_names):
-    """Write a Track as JSON or CSV: frame, time, PCA parameters, landmark positions.
+def write_track(track, path, *, landmark_names, viseme_labels):
+    """Write a Track as JSON or CSV: frame, time, PCA parameters, viseme weights, landmark positions.
 
-    Landmark positions are in the viseme images' pixels (origin at the
-    top-left corner).
+    Viseme weights are each viseme's share of the frame (the normalised
+    dominance of eq. 5.2 for the dominance engine). Landmark positions are in
+    the viseme images' pixels (origin at the top-left corner).
     """
     path = Path(path)
     geometry = track.geometry()
+    weights = track.viseme_weights(viseme_labels)
     k = track.params.shape[1]
     if path.suffix.lower() == ".json":
         data = {
             "format": "imagehead-track", "version": 1, "fps": track.fps, "engine": track.engine,
-            "n_components": k, "landmarks": list(landmark_names),
+            "n_components": k, "visemes": list(viseme_labels), "landmarks": list(landmark_names),
             "frames": [{"frame": i, "time": float(t), "params": track.params[i].tolist(),
+                        "weights": np.round(weights[i], 6).tolist(),
                         "points": np.round(geometry[i], 4).tolist()} for i, t in enumerate(track.times)],
         }
         write_text_atomic(path, json.dumps(data, separators=(",", ":")) + "\n")
         return
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["frame", "time", *[f"b{j + 1}" for j in range(k)],
+    writer.writerow(["frame", "time", *[f"b{j + 1}" for j in range(k)], *[f"w_{label}" for label in viseme_labels],
                      *[f"{name}_{axis}" for name in landmark_names for axis in "xy"]])
     for i, t in enumerate(track.times):
-        writer.writerow([i, repr(float(t)), *map(repr, track.params[i].tolist()),
+        writer.writerow([i, repr(float(t)), *map(repr, track.params[i].tolist()), *[f"{w:.6f}" for w in weights[i]],
                          *[f"{v:.4f}" for v in geometry[i].ravel()]])
     write_text_atomic(path, buffer.getvalue())

@@ -1,8 +1,8 @@
 """Trajectory synthesis: viseme targets to shape parameters over time."""
 
-from .engines import ENGINES, dominance, dominance_weights, interpolate, sine_transition
+from .engines import ENGINES, dominance, dominance_weights, interpolate, interpolate_weights, sine_transition
 from .targets import Targets, default_dominance, make_targets
 from .track import Track, frame_times, synthesize_track
 
 __all__ = ["ENGINES", "Targets", "Track", "default_dominance", "dominance", "dominance_weights",
-           "frame_times", "interpolate", "make_targets", "sine_transition", "synthesize_track"]
+           "frame_times", "interpolate", "interpolate_weights", "make_targets", "sine_transition", "synthesize_track"]

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["dominance", "dominance_weights", "interpolate", "sine_transition", "ENGINES"]
+__all__ = ["dominance", "dominance_weights", "interpolate", "interpolate_weights", "sine_transition", "ENGINES"]
 
 
 def dominance(tau, *, alpha, theta_back, theta_fwd, c):
@@ -111,6 +111,24 @@ def interpolate(times, targets):
     # Clamping the time (not phi) holds the end targets outside their span.
     phi = sine_transition(np.clip(times, t[i], t[j]), t[i], t[j])[:, None]
     return (1.0 - phi) * targets.params[i] + phi * targets.params[j]
+
+
+def interpolate_weights(times, targets):
+    """Each target's share of :func:`interpolate`'s output: (1 - phi, phi) on the two around each time.
+
+    Returns
+    -------
+    weights : (n_times, n_targets) float ndarray
+    """
+    times = np.asarray(times, dtype=np.float64)
+    t = targets.times
+    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
+    phi = sine_transition(np.clip(times, t[j - 1], t[j]), t[j - 1], t[j])
+    weights = np.zeros((len(times), len(t)))
+    rows = np.arange(len(times))
+    weights[rows, j - 1] = 1.0 - phi
+    weights[rows, j] += phi
+    return weights
 
 
 ENGINES = {"dominance": _dominance_engine, "interpolate": interpolate}

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .engines import dominance_weights, interpolate_weights
 from .engines import engine as get_engine
 
 __all__ = ["Track", "frame_times", "synthesize_track"]
@@ -40,6 +41,25 @@ class Track:
         """Return landmark positions, ``(n_frames, n_points, n_dims)``, for all or some frames."""
         params = self.params if frames is None else self.params[frames]
         return self.model.reconstruct(params)
+
+    def target_weights(self):
+        """Return each target's share of every frame, ``(n_frames, n_targets)``, rows summing to 1.
+
+        Dominance: the normalised dominance of eq. (5.2), averaged over
+        components; interpolate: the two surrounding targets' shares of
+        eq. (6.1).
+        """
+        if self.engine == "dominance":
+            return dominance_weights(self.times, self.targets).mean(axis=2)
+        return interpolate_weights(self.times, self.targets)
+
+    def viseme_weights(self, labels):
+        """Return the frames' weights summed per viseme label: ``(n_frames, len(labels))``."""
+        column = {label: i for i, label in enumerate(labels)}
+        owner = np.array([column[label] for label in self.targets.labels])
+        out = np.zeros((len(self), len(labels)))
+        np.add.at(out.T, owner, self.target_weights().T)
+        return out
 
     def __len__(self):
         return len(self.times)

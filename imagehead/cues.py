@@ -1,0 +1,298 @@
+"""Mouth cues for 2D animation tools: Rhubarb TSV/JSON/XML, Moho switch data, CSV, blend weights.
+
+A cue says which drawn mouth to show from when to when. imagehead takes each
+frame's shape from the coarticulated trajectory, not from a phone lookup
+alone: every target of the trajectory engine has a share of every frame (the
+normalised dominance of eq. 5.2), the shares are summed per shape of the
+chosen set, and the frame shows the shape with the largest share. So a
+strongly dominant neighbour (a bilabial, a rounded vowel) takes over frames
+of a weak phone the way it pulls the face there. The sequence is then
+cleaned the way animators need: rest during pauses, the closed shape on
+every bilabial, and no cue shorter than a minimum hold (closures excepted).
+"""
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+from ._io import write_text_atomic
+from .errors import InputError
+from .speech.phoneset import PHONES
+from .visemes.maps import MAPS, VISEME_SETS
+
+__all__ = ["Cue", "SHAPE_SETS", "CUE_FORMATS", "rest_shape", "closed_shape", "shape_parameters", "frame_shapes",
+           "make_cues", "shape_weights",
+           "format_cues", "write_cues", "cue_format_for"]
+
+SHAPE_SETS = ("rhubarb", "rhubarb_basic", "preston_blair", "oculus", "default")
+"""Mouth-shape sets cues can use (see :mod:`imagehead.visemes.maps`)."""
+CUE_FORMATS = {"tsv": ".tsv", "json": ".json", "xml": ".xml", "moho": ".dat", "csv": ".csv", "weights": ".csv"}
+"""Cue file formats and their usual suffixes."""
+_BILABIALS = ("p", "b", "m", "bh")
+
+
+@dataclass(frozen=True)
+class Cue:
+    """Show mouth `shape` from `start` to `end` (seconds)."""
+
+    start: float
+    end: float
+    shape: str
+
+
+def _check_set(shapes):
+    if shapes not in SHAPE_SETS:
+        raise InputError(f"unknown shape set {shapes!r}; known: {', '.join(SHAPE_SETS)}")
+    return MAPS[shapes]
+
+
+def rest_shape(shapes):
+    """Return the shape a set shows for silence."""
+    return _check_set(shapes)["sil"]
+
+
+def closed_shape(shapes):
+    """Return the shape a set shows for p, b and m."""
+    return _check_set(shapes)["p"]
+
+
+def shape_parameters(shapes, visemes, model):
+    """Return the shape-model parameters standing for each shape of a set on this face.
+
+    Each shape's parameters are the mean of the face's viseme parameters over
+    the phones the set maps to that shape (so a Rhubarb 'B' on the sample face
+    averages its alveolar, velar, dental, spread... visemes).
+
+    Returns
+    -------
+    names : tuple of str
+        The set's shapes, in the set's order.
+    params : (n_shapes, n_components) ndarray
+    """
+    table = _check_set(shapes)
+    viseme_params = model.project(visemes.points)
+    names = VISEME_SETS[shapes]
+    params = []
+    for name in names:
+        phones = [p for p in PHONES if table[p] == name]
+        params.append(np.mean([viseme_params[visemes.index(visemes.phone_map[p])] for p in phones], axis=0))
+    return names, np.array(params)
+
+
+def frame_shapes(track, utterance, visemes, *, shapes="rhubarb", min_pause=0.15):
+    """Return the shape of every frame of a track, before cleaning.
+
+    Frames inside a silence of at least `min_pause` seconds, or at either end
+    of the utterance, show rest; the frame nearest the centre of each
+    bilabial shows the closed shape; every other frame shows the speaking
+    shape with the largest share of the frame in the engine's blend (the
+    normalised dominances of eq. 5.2, or eq. 6.1's shares, summed per shape).
+
+    Returns
+    -------
+    shapes : list of str
+        One per frame.
+    protected : (n_frames,) bool ndarray
+        Frames forced to the closed shape (cleaning keeps them).
+    """
+    names, weights = shape_weights(track, shapes)
+    rest, closed = rest_shape(shapes), closed_shape(shapes)
+    # The rest shape is what animators show when nobody speaks: during speech
+    # a frame shows the speaking shape with the largest share of it.
+    weights[:, names.index(rest)] = -np.inf
+    chosen = [names[i] for i in np.argmax(weights, axis=1)]
+    protected = np.zeros(len(track), bool)
+    phones = list(utterance)
+    for index, (phone, start, end) in enumerate(phones):
+        edge = index in (0, len(phones) - 1)
+        if phone in ("sil", "sp") and (edge or end - start >= min_pause):
+            for k in np.nonzero((track.times >= start) & (track.times < end))[0]:
+                chosen[k] = rest
+        elif phone in _BILABIALS:
+            k = int(np.argmin(abs(track.times - 0.5 * (start + end))))
+            chosen[k] = closed
+            protected[k] = True
+    return chosen, protected
+
+
+def _runs(labels):
+    runs = []
+    for k, label in enumerate(labels):
+        if runs and runs[-1][0] == label:
+            runs[-1][2] = k + 1
+        else:
+            runs.append([label, k, k + 1])
+    return runs
+
+
+def make_cues(track, utterance, visemes, *, shapes="rhubarb", min_hold=0.08, min_pause=0.15):
+    """Mouth cues from a track: nearest shapes, cleaned for animation.
+
+    Parameters
+    ----------
+    track : Track
+    utterance : Utterance
+    visemes : VisemeSet
+    shapes : str
+        One of :data:`SHAPE_SETS`.
+    min_hold : float
+        No cue is shorter than this (seconds), except closures on bilabials:
+        a shorter run takes frames from a neighbour that can spare them, or
+        else joins the neighbour nearest to it in shape.
+    min_pause : float
+        Silences at least this long show the rest shape throughout.
+
+    Returns
+    -------
+    cues : list of Cue
+        Contiguous, from the first frame to the end of the utterance.
+    """
+    if min_hold < 0:
+        raise InputError(f"min_hold={min_hold} must be >= 0 seconds")
+    labels, protected = frame_shapes(track, utterance, visemes, shapes=shapes, min_pause=min_pause)
+    names, params = shape_parameters(shapes, visemes, track.model)
+    names_distance = {a: {b: float(np.sum((params[i] - params[j]) ** 2)) for j, b in enumerate(names)}
+                      for i, a in enumerate(names)}
+    hold = max(1, int(round(min_hold * track.fps)))
+    labels = list(labels)
+    while True:
+        runs = _runs(labels)
+        short = [i for i, (_, a, b) in enumerate(runs) if b - a < hold and not protected[a:b].any()]
+        if not short or len(runs) == 1:
+            break
+        i = min(short, key=lambda j: runs[j][2] - runs[j][1])
+        label, a, b = runs[i]
+        need = hold - (b - a)
+        # Lengthen the run into a neighbour that can spare the frames...
+        for j, take in ((i + 1, range(b, b + need)), (i - 1, range(a - need, a))):
+            if 0 <= j < len(runs) and runs[j][2] - runs[j][1] - need >= hold and not protected[list(take)].any():
+                for k in take:
+                    labels[k] = label
+                break
+        else:
+            # ... or give it to the neighbour nearer in shape.
+            neighbours = [j for j in (i - 1, i + 1) if 0 <= j < len(runs)]
+            j = min(neighbours, key=lambda n: (names_distance[runs[n][0]][label], -(runs[n][2] - runs[n][1])))
+            for k in range(a, b):
+                labels[k] = runs[j][0]
+    runs = _runs(labels)
+    times = track.times
+    end = max(float(utterance.bounds[-1]), float(times[-1]) + 1.0 / track.fps)
+    return [Cue(float(times[a]), float(times[b]) if b < len(times) else end, label) for label, a, b in runs]
+
+
+def shape_weights(track, shapes="oculus"):
+    """Return per-frame weights of each shape of a set, from the engine's blend (eq. 5.2).
+
+    For the dominance engine, each target's normalised dominance (averaged
+    over components) goes to the shape its phone maps to; for interpolate,
+    the two surrounding targets share by the transition of eq. 6.1.
+
+    Returns
+    -------
+    names : tuple of str
+    weights : (n_frames, n_shapes) ndarray
+        Rows sum to 1.
+    """
+    table = _check_set(shapes)
+    names = VISEME_SETS[shapes]
+    column = {name: i for i, name in enumerate(names)}
+    owner = np.array([column[table[phone]] for phone in track.targets.phones])
+    weights = np.zeros((len(track), len(names)))
+    np.add.at(weights.T, owner, track.target_weights().T)
+    return names, weights
+
+
+def cue_format_for(path, format=None):
+    """Return the cue format to write: `format`, or the one the suffix names."""
+    if format is not None:
+        if format not in CUE_FORMATS:
+            raise InputError(f"unknown cue format {format!r}; known: {', '.join(CUE_FORMATS)}")
+        return format
+    suffix = str(path).lower().rsplit(".", 1)[-1] if "." in str(path) else ""
+    by_suffix = {"tsv": "tsv", "txt": "tsv", "json": "json", "xml": "xml", "dat": "moho", "csv": "csv"}
+    if suffix not in by_suffix:
+        raise InputError(f"cannot tell the cue format of {str(path)!r}; give --format "
+                         f"({', '.join(CUE_FORMATS)}) or use .tsv, .json, .xml, .dat, .csv")
+    return by_suffix[suffix]
+
+
+def _decimals(fps):
+    """Decimals that keep every frame distinct: Rhubarb's two up to 100 fps, more above."""
+    return 2 if fps <= 100 else 3 if fps <= 1000 else 4
+
+
+def _on_grid(t, decimals):
+    # Rounded up, so that floor(fps * written_time) is the cue's own frame,
+    # the frame Moho's file names for the same cue.
+    q = 10 ** decimals
+    return math.ceil(t * q - 1e-6) / q
+
+
+def format_cues(cues, format, *, fps=24.0, duration=None, sound_file="", rest="X", weights=None):
+    """Format cues as text.
+
+    Parameters
+    ----------
+    cues : list of Cue
+    format : {'tsv', 'json', 'xml', 'moho', 'csv', 'weights'}
+    fps : float
+        Moho frame numbers are ``1 + floor(fps * t)``. Times are written with
+        Rhubarb's two decimals (three above 100 fps), rounded up so that
+        ``floor(fps * t)`` of a written time is still its cue's frame.
+    duration : float, optional
+        Default: the last cue's end.
+    sound_file : str
+        Rhubarb's ``metadata.soundFile``.
+    rest : str
+        Rhubarb TSV's closing line uses the rest shape.
+    weights : (names, (times, weights)), optional
+        For 'weights': the shape names, frame times and per-frame weights.
+    """
+    duration = cues[-1].end if duration is None else duration
+    d = _decimals(fps)
+    t = lambda value: _on_grid(value, d)  # noqa: E731
+    if format == "tsv":
+        lines = [f"{t(cue.start):.{d}f}\t{cue.shape}" for cue in cues]
+        lines.append(f"{t(duration):.{d}f}\t{rest}")
+        return "\n".join(lines) + "\n"
+    if format == "json":
+        data = {"metadata": {"soundFile": sound_file, "duration": t(duration)},
+                "mouthCues": [{"start": t(c.start), "end": t(c.end), "value": c.shape} for c in cues]}
+        return json.dumps(data, indent=2) + "\n"
+    if format == "xml":
+        rows = "\n".join(f'    <mouthCue start="{t(c.start):.{d}f}" end="{t(c.end):.{d}f}">{escape(c.shape)}</mouthCue>'
+                         for c in cues)
+        return ('<?xml version="1.0" encoding="utf-8"?>\n<rhubarbResult>\n  <metadata>\n'
+                f"    <soundFile>{escape(sound_file)}</soundFile>\n    <duration>{t(duration):.{d}f}</duration>\n"
+                f"  </metadata>\n  <mouthCues>\n{rows}\n  </mouthCues>\n</rhubarbResult>\n")
+    if format == "moho":
+        lines = ["MohoSwitch1"] + [f"{1 + int(np.floor(fps * c.start + 1e-9))} {c.shape}" for c in cues]
+        end_frame = 1 + int(np.floor(fps * duration + 1e-9))
+        if cues[-1].shape != rest and end_frame > int(lines[-1].split()[0]):
+            lines.append(f"{end_frame} {rest}")  # the mouth closes at the end, as in the TSV
+        return "\n".join(lines) + "\n"
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    if format == "csv":
+        writer.writerow(["start", "end", "shape"])
+        for c in cues:
+            writer.writerow([f"{c.start:.6f}", f"{c.end:.6f}", c.shape])
+        return buffer.getvalue()
+    if format == "weights":
+        names, (times, values) = weights
+        writer.writerow(["frame", "time", *names])
+        for k, (t, row) in enumerate(zip(times, values, strict=True)):
+            writer.writerow([k, f"{t:.4f}", *[f"{w:.5f}" for w in row]])
+        return buffer.getvalue()
+    raise InputError(f"unknown cue format {format!r}; known: {', '.join(CUE_FORMATS)}")
+
+
+def write_cues(path, text):
+    """Write formatted cues atomically."""
+    write_text_atomic(path, text)
