@@ -13,7 +13,7 @@ def shape_model(visemes, *, variance=0.99, n_components=None):
 
 
 def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0.99, n_components=None,
-            model=None):
+            model=None, **engine_options):
     """Compute the shape trajectory of an utterance on a face.
 
     Parameters
@@ -28,6 +28,9 @@ def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0
         Shape model size (see :func:`imagehead.shape.fit_shape_model`).
     model : ShapeModel, optional
         A model fitted already (then `variance` and `n_components` are unused).
+    **engine_options
+        For the constrained engine: ``articulation``, ``gamma``, ``relax``,
+        ``constraints`` (see :func:`imagehead.trajectory.synthesize_track`).
 
     Returns
     -------
@@ -40,4 +43,4 @@ def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0
     if model is None:
         model = shape_model(visemes, variance=variance, n_components=n_components)
     targets = make_targets(utterance, visemes, model)
-    return synthesize_track(targets, model, fps=fps, engine=engine)
+    return synthesize_track(targets, model, fps=fps, engine=engine, **engine_options)

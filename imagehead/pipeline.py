@@ -61,7 +61,7 @@ class Summary:
 
 
 def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0, size=None, variance=0.99,
-               kernel="tps", progress=None):
+               kernel="tps", progress=None, **engine_options):
     """Render an Utterance on a face into `output`.
 
     Parameters
@@ -83,6 +83,9 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
         RBF kernel of the warps.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame.
+    **engine_options
+        Constrained engine: ``articulation``, ``gamma``, ``relax``,
+        ``constraints`` (see :func:`imagehead.trajectory.synthesize_track`).
 
     Returns
     -------
@@ -100,7 +103,7 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
     if visemes is None or not hasattr(visemes, "points"):
         visemes = load_visemes(visemes)
     width, height = resolve_size(size, visemes.width, visemes.height, even=kind == "video")
-    track = animate(utterance, visemes, engine=engine, fps=fps, variance=variance)
+    track = animate(utterance, visemes, engine=engine, fps=fps, variance=variance, **engine_options)
     n = len(track)
     if kind == "track":
         write_track(track, output, landmark_names=visemes.names, viseme_labels=visemes.labels)

@@ -52,13 +52,17 @@ def speech_options(command):
 
 def engine_options(command):
     """Options that choose the face and the trajectory engine."""
-    from ..trajectory import ENGINES
+    from ..trajectory import ENGINE_NAMES
 
     options = [
         click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
                      help="Viseme set directory (default: the bundled sample face)."),
-        click.option("--engine", type=click.Choice(sorted(ENGINES)), default="dominance", show_default=True,
+        click.option("--engine", type=click.Choice(ENGINE_NAMES), default="dominance", show_default=True,
                      help="Trajectory engine."),
+        click.option("--articulation", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
+                     help="Constrained engine: 0 hypo- to 1 hyper-articulated (sets the acceleration bound)."),
+        click.option("--relax", is_flag=True,
+                     help="Constrained engine: raise the acceleration bound where the ranges cannot be met."),
         click.option("--fps", type=float, default=25.0, show_default=True, help="Frames per second."),
         click.option("--variance", type=float, default=0.99, show_default=True,
                      help="Share of shape variance the PCA model keeps."),

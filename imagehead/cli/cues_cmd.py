@@ -29,8 +29,8 @@ def emit(kind, **fields):
 @click.option("--fps", type=float, default=24.0, show_default=True, help="Frames per second (1-1000).")
 @click.option("--min-hold", type=float, default=0.08, show_default=True,
               help="Shortest cue in seconds (closures on p/b/m excepted).")
-@click.option("--engine", type=click.Choice(["dominance", "interpolate"]), default="dominance", show_default=True,
-              help="Trajectory engine.")
+@click.option("--engine", type=click.Choice(["dominance", "interpolate", "constrained"]), default="dominance",
+              show_default=True, help="Trajectory engine.")
 @click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
               help="Viseme set whose shapes drive the trajectory (default: the sample face).")
 @click.option("--machine-readable", is_flag=True,

@@ -50,8 +50,11 @@ def _run(function, *args, fps, **kwargs):
     return summary
 
 
-def _render_options(visemes_dir, engine, fps, variance, size, kernel):
-    return dict(visemes=visemes_dir, engine=engine, fps=fps, variance=variance, size=size, kernel=kernel)
+def _render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel):
+    options = dict(visemes=visemes_dir, engine=engine, fps=fps, variance=variance, size=size, kernel=kernel)
+    if engine == "constrained":
+        options.update(articulation=articulation, relax=relax)
+    return options
 
 
 @click.command("say")
@@ -63,10 +66,11 @@ def _render_options(visemes_dir, engine, fps, variance, size, kernel):
 @click.option("--rate", type=click.IntRange(80, 450), default=175, show_default=True,
               help="espeak speaking rate, words per minute.")
 @reports_errors
-def say_command(text, visemes_dir, engine, fps, variance, output, size, kernel, tts, voice, rate):
+def say_command(text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, tts, voice,
+                rate):
     """Speak TEXT and render the talking face with the speech in it."""
     _run(say, text, output, tts=tts, voice=voice, rate=rate,
-         **_render_options(visemes_dir, engine, fps, variance, size, kernel))
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))
 
 
 @click.command("sync")
@@ -74,9 +78,10 @@ def say_command(text, visemes_dir, engine, fps, variance, output, size, kernel, 
 @click.option("--text", required=True, help="Transcript of AUDIO.")
 @output_options
 @reports_errors
-def sync_command(audio, text, visemes_dir, engine, fps, variance, output, size, kernel):
+def sync_command(audio, text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel):
     """Align recorded speech AUDIO to --text and render the talking face with it."""
-    _run(sync, audio, text, output, **_render_options(visemes_dir, engine, fps, variance, size, kernel))
+    _run(sync, audio, text, output,
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))
 
 
 @click.command("render")
@@ -87,7 +92,8 @@ def sync_command(audio, text, visemes_dir, engine, fps, variance, output, size, 
               help="Alphabet of the labels in TIMINGS.")
 @output_options
 @reports_errors
-def render_command(timings, audio, tier, alphabet, visemes_dir, engine, fps, variance, output, size, kernel):
+def render_command(timings, audio, tier, alphabet, visemes_dir, engine, articulation, relax, fps, variance, output,
+                   size, kernel):
     """Render phone TIMINGS (.segs .lab .TextGrid .csv .json), with --audio muxed in when given."""
     _run(render_timings, timings, output, audio=audio, tier=tier, alphabet=alphabet,
-         **_render_options(visemes_dir, engine, fps, variance, size, kernel))
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))

@@ -135,9 +135,13 @@ ENGINES = {"dominance": _dominance_engine, "interpolate": interpolate}
 """Engine name to function ``(times, targets) -> (n_times, n_components)``."""
 
 
+ENGINE_NAMES = ("dominance", "interpolate", "constrained")
+"""Every engine :func:`imagehead.trajectory.synthesize_track` runs."""
+
+
 def engine(name):
-    """Return the engine function called `name`."""
+    """Return the engine function called `name` (the constrained engine has its own entry point)."""
     try:
         return ENGINES[name]
     except KeyError:
-        raise InputError(f"unknown engine {name!r}; known: {', '.join(ENGINES)}") from None
+        raise InputError(f"unknown engine {name!r}; known: {', '.join(ENGINE_NAMES)}") from None

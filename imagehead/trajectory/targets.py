@@ -13,7 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ..speech.phoneset import PHONES
 
-__all__ = ["Targets", "make_targets", "default_dominance", "SILENCE_TARGET_SPACING"]
+__all__ = ["Targets", "make_targets", "default_dominance", "default_range", "SILENCE_TARGET_SPACING"]
 
 SILENCE_TARGET_SPACING = 0.1
 """Seconds of silence per rest target."""
@@ -91,6 +91,8 @@ class Targets:
         Dominance parameters per target and component (eq. 5.1).
     start, end : float
         The utterance's time span.
+    lower, upper : (n_targets, n_components) float ndarray
+        Each target's range (eq. 5.6), used by the constrained engine.
     """
 
     times: np.ndarray
@@ -103,9 +105,26 @@ class Targets:
     c: np.ndarray
     start: float
     end: float
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
 
     def __len__(self):
         return len(self.times)
+
+
+# Range half-widths (eq. 5.6) in standard deviations of each component: tight
+# where the viseme must be met for the sound to be right (lips closed for
+# p/b/m, lip on teeth for f/v), wide for vowels, whose shape varies most.
+_RANGE_BY_PLACE = {"bilabial": 0.05, "labiodental": 0.15}
+_RANGE = {"consonant": 0.6, "vowel": 1.0, "silence": 0.2}
+
+
+def default_range(phone):
+    """Return a phone's default range half-width, in standard deviations of each component."""
+    info = PHONES[phone]
+    if info.kind == "consonant" and info.place in _RANGE_BY_PLACE:
+        return _RANGE_BY_PLACE[info.place]
+    return _RANGE[info.kind]
 
 
 def _per_component(value, k, where):
@@ -172,5 +191,9 @@ def make_targets(utterance, visemes, model):
         for key in dominance:
             dominance[key].append(_per_component(values[key], k, f"viseme {label!r}"))
     params = viseme_params[[visemes.labels.index(label) for label in labels]]
+    sigma = np.sqrt(model.variances)
+    width = np.array([_per_component(visemes.ranges.get(label, default_range(phone)), k, f"viseme {label!r}")
+                      for phone, label in zip(phones, labels, strict=True)]) * sigma
     return Targets(times=np.array(times), params=params, labels=tuple(labels), phones=tuple(phones),
-                   **{key: np.array(values) for key, values in dominance.items()}, start=start, end=end)
+                   **{key: np.array(values) for key, values in dominance.items()}, start=start, end=end,
+                   lower=params - width, upper=params + width)

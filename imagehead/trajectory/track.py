@@ -28,6 +28,9 @@ class Track:
         images of the two around each frame, thesis eq. 6.2).
     fps : float
     engine : str
+    relaxed : (n_components,) ndarray or None
+        Constrained engine: the factor each component's gamma had to be
+        raised by to meet the ranges (1: not at all).
     """
 
     times: np.ndarray
@@ -36,6 +39,7 @@ class Track:
     targets: object
     fps: float
     engine: str
+    relaxed: np.ndarray | None = None
 
     def geometry(self, frames=None):
         """Return landmark positions, ``(n_frames, n_points, n_dims)``, for all or some frames."""
@@ -49,9 +53,11 @@ class Track:
         components; interpolate: the two surrounding targets' shares of
         eq. (6.1).
         """
-        if self.engine == "dominance":
-            return dominance_weights(self.times, self.targets).mean(axis=2)
-        return interpolate_weights(self.times, self.targets)
+        if self.engine == "interpolate":
+            return interpolate_weights(self.times, self.targets)
+        # The constrained engine has no per-target blend; the dominance
+        # weights of the same targets stand in for it.
+        return dominance_weights(self.times, self.targets).mean(axis=2)
 
     def viseme_weights(self, labels):
         """Return the frames' weights summed per viseme label: ``(n_frames, len(labels))``."""
@@ -80,7 +86,8 @@ def frame_times(start, end, fps):
     return np.arange(first, max(last, first + 1)) / fps
 
 
-def synthesize_track(targets, model, *, fps=25.0, engine="dominance"):
+def synthesize_track(targets, model, *, fps=25.0, engine="dominance", articulation=0.5, gamma=None, relax=False,
+                     constraints=None):
     """Run a trajectory engine over the targets at the frame rate.
 
     Parameters
@@ -89,13 +96,31 @@ def synthesize_track(targets, model, *, fps=25.0, engine="dominance"):
     model : ShapeModel
     fps : float
         Frames per second.
-    engine : {'dominance', 'interpolate'}
+    engine : {'dominance', 'interpolate', 'constrained'}
+    articulation : float
+        Constrained engine: from 0 (hypo) to 1 (hyper), sets gamma (see
+        :func:`imagehead.trajectory.constrained.gamma_for`).
+    gamma : float or (n_components,) array_like, optional
+        Constrained engine: the acceleration bound itself (overrides
+        `articulation`).
+    relax : bool
+        Constrained engine: raise gamma where the ranges cannot be met.
+    constraints : dict of int to list of (time, derivative, value), optional
+        Constrained engine: more equality constraints per component, e.g.
+        ``{0: [(1.5, 0, 20.0)]}`` holds component 1 at 20 at 1.5 s.
 
     Returns
     -------
     Track
     """
-    function = get_engine(engine)
     times = frame_times(targets.start, targets.end, fps)
+    if engine == "constrained":
+        from .constrained import constrained, gamma_for
+
+        bound = gamma_for(model.variances, articulation) if gamma is None else gamma
+        params, relaxed = constrained(times, targets, gamma=bound, relax=relax, extra=constraints)
+        return Track(times=times, params=params, model=model, targets=targets, fps=float(fps), engine=engine,
+                     relaxed=relaxed)
+    function = get_engine(engine)
     return Track(times=times, params=function(times, targets), model=model, targets=targets, fps=float(fps),
                  engine=engine)

@@ -12,7 +12,8 @@ Manifest (schema version 1)::
         {"label": "rest", "image": "rest.png",
          "points": [[x, y], ...],                  # one per landmark, in that order
          "phones": ["p", "b"],                     # optional: phones this viseme takes over
-         "dominance": {"alpha": 1.0, "theta_back": 400.0, "theta_fwd": 400.0, "c": 2.0}},  # optional
+         "dominance": {"alpha": 1.0, "theta_back": 400.0, "theta_fwd": 400.0, "c": 2.0},  # optional
+         "range": 0.05},                            # optional, constrained engine (std devs)
         ...
       ]
     }
@@ -72,6 +73,9 @@ class VisemeSet:
         Phone name to viseme label, for every phone of imagehead's set.
     dominance : dict of str to dict
         Per viseme label, the manifest's dominance overrides (may be empty).
+    ranges : dict of str to float or ndarray
+        Per viseme label, the manifest's range half-width for the
+        constrained engine, in standard deviations of each shape component.
     rest : str
         Label of the rest pose, used for silence.
     map_name : str
@@ -89,6 +93,7 @@ class VisemeSet:
     images: tuple
     phone_map: dict
     dominance: dict = field(default_factory=dict)
+    ranges: dict = field(default_factory=dict)
     rest: str = "rest"
     map_name: str = "default"
 
@@ -251,7 +256,7 @@ def load_visemes(path=None):
         _fail(where, "'visemes' must be a list")
     if len(visemes) < 2:
         _fail(where, f"a viseme set needs at least two visemes, this one has {len(visemes)}")
-    labels, points, images, overrides, dominance = [], [], [], {}, {}
+    labels, points, images, overrides, dominance, ranges = [], [], [], {}, {}, {}
     for i, entry in enumerate(visemes):
         if not isinstance(entry, dict) or not isinstance(entry.get("label"), str) or not entry["label"]:
             _fail(where, f"viseme {i + 1} must be an object with a 'label'")
@@ -294,6 +299,12 @@ def load_visemes(path=None):
             overrides[phone] = label
         if "dominance" in entry:
             dominance[label] = _parse_dominance(entry["dominance"], at)
+        if "range" in entry:
+            spec = entry["range"] if isinstance(entry["range"], list) else [entry["range"]]
+            widths = [_number(v, at, "range") for v in spec]
+            if not widths or any(v < 0 for v in widths):
+                _fail(at, f"'range' must be one or more numbers >= 0 (standard deviations), got {entry['range']!r}")
+            ranges[label] = widths[0] if not isinstance(entry["range"], list) else np.array(widths)
         labels.append(label)
         points.append(xy)
         images.append(image_path)
@@ -327,4 +338,4 @@ def load_visemes(path=None):
     fixed.flags.writeable = False
     return VisemeSet(root=root, width=width, height=height, names=tuple(names), groups=tuple(groups),
                      fixed=fixed, labels=tuple(labels), points=points, images=tuple(images),
-                     phone_map=phone_map, dominance=dominance, rest=rest, map_name=map_name)
+                     phone_map=phone_map, dominance=dominance, ranges=ranges, rest=rest, map_name=map_name)

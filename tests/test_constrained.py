@@ -1,0 +1,192 @@
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import imagehead
+from imagehead import InputError, Utterance
+from imagehead.cli import main
+from imagehead.trajectory import Targets, make_targets, synthesize_track
+from imagehead.trajectory.constrained import InfeasibleError, constrained, evaluate, solve_component, spline_basis
+
+
+def solve(times, values, weights, gamma, **kw):
+    T, control, status = solve_component(np.array(times, float), np.array(values, float), np.array(weights, float),
+                                         gamma=gamma, **kw)
+    assert control is not None, status
+    return lambda x, d=0: evaluate(T, control, np.atleast_1d(x), d)
+
+
+# Fig. 5.5, top: three targets at 25/50/75 with values -100/100/-100 (rest 0 at 0 and 100).
+THREE = ([0, 25, 50, 75, 100], [0, -100, 100, -100, 0])
+# Fig. 5.5, bottom: five targets at 10..90 with the caption's dominances and values.
+FIVE = ([0, 10, 30, 50, 70, 90, 100], [20, 20, 20, 20, 90, 20, 20], [1, 0.6, 0.1, 0.05, 1.0, 0.6, 1])
+
+
+def test_spline_basis_derivatives_match_scipy():
+    from scipy.interpolate import BSpline
+
+    from imagehead.trajectory.constrained import knots
+
+    T = knots(np.array([0, 0.1, 0.35, 0.4, 1.0]))
+    c = np.random.default_rng(0).normal(size=len(T) - 4)
+    x = np.linspace(0, 1, 23)
+    for d in range(3):
+        expected = BSpline(T, c, 3).derivative(d)(x) if d else BSpline(T, c, 3)(x)
+        assert np.allclose(spline_basis(x, T, d) @ c, expected, atol=1e-9)
+
+
+def test_tightening_gamma_damps_the_trajectory_monotonically():
+    times, values = THREE
+    amplitudes = [abs(solve(times, values, [1] * 5, g)(50)[0]) for g in (10.0, 1.0, 0.5, 0.25, 0.1)]
+    assert all(a >= b - 1e-6 for a, b in zip(amplitudes, amplitudes[1:], strict=False))
+    assert amplitudes[0] > 99 and amplitudes[-1] < 10
+    for g in (1.0, 0.25):  # the bound holds everywhere, not only where it is imposed
+        s = solve(times, values, [1] * 5, g)
+        assert np.abs(s(np.linspace(0, 100, 1001), 2)).max() <= g * (1 + 1e-6)
+
+
+def test_halving_a_targets_dominance_moves_the_curve_away_from_it():
+    times, values = THREE
+    at_first = [solve(times, values, [1, w, 1, 1, 1], 0.5)(25)[0] for w in (1.0, 0.5, 0.25, 0.125)]
+    assert all(b > a for a, b in zip(at_first, at_first[1:], strict=False))  # further from -100 each time
+    times, values, weights = FIVE
+    at_fourth = []
+    for w4 in (1.0, 0.5, 0.25):
+        w = list(weights)
+        w[4] = w4
+        at_fourth.append(solve(times, values, w, 0.2)(70)[0])
+    assert at_fourth[0] > at_fourth[1] > at_fourth[2]  # 90 is met less and less
+
+
+def test_with_gamma_large_the_trajectory_interpolates():
+    for times, values, *rest in (THREE, FIVE):
+        weights = rest[0] if rest else [1] * len(times)
+        s = solve(times, values, weights, 1e4)
+        assert np.allclose(s(times[1:-1]), values[1:-1], atol=0.05)
+        # Table 5.1: at rest, still, with no acceleration at both ends.
+        assert np.allclose(s([times[0], times[-1]]), [values[0], values[-1]], atol=1e-6)
+        assert np.allclose(s([times[0], times[-1]], 1), 0, atol=1e-6)
+        assert np.allclose(s([times[0], times[-1]], 2), 0, atol=1e-6)
+
+
+def test_ranges_and_extra_constraints_hold():
+    times, values = THREE
+    s = solve(times, values, [1] * 5, 2.0, lower=[np.nan, -110, 40, np.nan, np.nan], upper=[np.nan, -90, 200, np.nan, np.nan])
+    assert -110 - 1e-6 <= s(25)[0] <= -90 + 1e-6 and s(50)[0] >= 40 - 1e-6
+    held = solve(times, values, [1] * 5, 5.0, extra=[(60, 0, 33.0), (60, 1, 0.0)])
+    assert held(60)[0] == pytest.approx(33.0, abs=1e-6) and held(60, 1)[0] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.fixture(scope="module")
+def bilabial_sentence():
+    return imagehead.utterance_from_text("Pick up the map. Bob will bring a box of plums, maybe.")
+
+
+def lip_gaps_at_bilabials(v, track, u):
+    g = track.geometry()
+    gap = g[:, v.names.index("lower_inner_mid"), 1] - g[:, v.names.index("upper_inner_mid"), 1]
+    at = [gap[int(np.argmin(abs(track.times - 0.5 * (a + b))))] for p, a, b in u if p in ("p", "b", "m")]
+    return np.array(at), gap.max()
+
+
+def test_constrained_engine_meets_every_bilabial_range(bilabial_sentence):
+    v = imagehead.load_visemes()
+    u = bilabial_sentence
+    from imagehead.trajectory.constrained import gamma_for
+
+    track = imagehead.animate(u, v, engine="constrained", fps=100)
+    targets = track.targets
+    # The trajectory at the target times themselves meets every range (eq. 5.6).
+    s, _ = constrained(targets.times, targets, gamma=gamma_for(track.model.variances, 0.5))
+    tolerance = 1e-6 * (1 + np.abs(targets.params))
+    inner = slice(1, -1)
+    assert np.all(s[inner] >= targets.lower[inner] - tolerance[inner])
+    assert np.all(s[inner] <= targets.upper[inner] + tolerance[inner])
+    gaps, largest = lip_gaps_at_bilabials(v, track, u)
+    assert gaps.max() < 0.05 * largest and largest > 40
+    assert np.all(track.relaxed == 1)
+
+
+def test_plain_dominance_misses_a_bilabial(bilabial_sentence):
+    """The thesis's point (5.2): equal dominance everywhere cannot guarantee closure."""
+    v = imagehead.load_visemes()
+    model = imagehead.shape_model(v)
+    u = bilabial_sentence
+    t = make_targets(u, v, model)
+    k = t.params.shape[1]
+    equal = Targets(times=t.times, params=t.params, labels=t.labels, phones=t.phones,
+                    alpha=np.ones_like(t.alpha), theta_back=np.full_like(t.alpha, 0.07 ** -2.0),
+                    theta_fwd=np.full_like(t.alpha, 0.07 ** -2.0), c=np.full_like(t.alpha, 2.0), start=t.start, end=t.end)
+    track = synthesize_track(equal, model, fps=100, engine="dominance")
+    gaps, largest = lip_gaps_at_bilabials(v, track, u)
+    assert gaps.max() > 0.1 * largest and k >= 2
+
+
+def test_infeasible_ranges_are_reported_or_relaxed(bilabial_sentence):
+    v = imagehead.load_visemes()
+    with pytest.raises(InfeasibleError, match=r"gamma=.* is too strict for the ranges of '\w+' at [\d.]+ s"):
+        imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0)
+    track = imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0, relax=True, fps=50)
+    assert np.all(track.relaxed > 1)
+    # With gamma raised as reported, every range holds at its target time.
+    targets = track.targets
+    s, relaxed = constrained(targets.times, targets, gamma=50.0, relax=True)
+    assert np.allclose(relaxed, track.relaxed)
+    tolerance = 1e-5 * (1 + np.abs(targets.params[1:-1]))
+    assert np.all(s[1:-1] >= targets.lower[1:-1] - tolerance) and np.all(s[1:-1] <= targets.upper[1:-1] + tolerance)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"gamma": 0.0}, "gamma must be > 0"),
+    ({"gamma": -3.0}, "gamma must be > 0"),
+    ({"articulation": 1.5}, r"articulation=1.5 must be in \[0, 1\]"),
+])
+def test_bad_engine_settings(bilabial_sentence, kwargs, message):
+    with pytest.raises(InputError, match=message):
+        imagehead.animate(bilabial_sentence, engine="constrained", **kwargs)
+
+
+def test_bad_targets():
+    times = np.array([0.0, 0.1, 0.1005, 0.3])
+    col = lambda a: np.array(a, float)[:, None]  # noqa: E731
+    targets = Targets(times=times, params=col([0, 1, 2, 0]), labels=("a",) * 4, phones=("sil", "aa", "b", "sil"),
+                      alpha=col([1] * 4), theta_back=col([1] * 4), theta_fwd=col([1] * 4), c=col([1] * 4),
+                      start=0.0, end=0.3, lower=col([0, 0, 0, 0]), upper=col([1, 1, 1, 1]))
+    with pytest.raises(InputError, match="closer than the spline can represent"):
+        constrained(np.linspace(0, 0.3, 5), targets, gamma=10.0)
+    crossed = Targets(**{**targets.__dict__, "times": np.array([0, 0.1, 0.2, 0.3]),
+                         "lower": col([0, 2, 0, 0]), "upper": col([1, 1, 1, 1])})
+    with pytest.raises(InputError, match="has range lower 2 > upper 1"):
+        constrained(np.linspace(0, 0.3, 5), crossed, gamma=10.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.03, 0.3), st.floats(-50, 50)), min_size=1, max_size=10),
+       st.floats(10.0, 1e4))
+def test_solutions_respect_their_constraints(rows, gamma):
+    steps, values = (np.array(x) for x in zip(*rows, strict=True))
+    times = np.concatenate([[0.0], np.cumsum(steps), [np.sum(steps) + 0.1]])
+    values = np.concatenate([[0.0], values, [0.0]])
+    T, control, status = solve_component(times, values, np.ones(len(times)), gamma=gamma)
+    assert control is not None, status
+    x = np.linspace(times[0], times[-1], 400)
+    assert np.abs(evaluate(T, control, x, 2)).max() <= gamma * (1 + 1e-5) + 1e-6
+    assert abs(evaluate(T, control, [times[0]])[0]) < 1e-6 and abs(evaluate(T, control, [times[-1]])[0]) < 1e-6
+
+
+def test_cli_constrained_engine(tmp_path):
+    result = CliRunner().invoke(main, ["plot", "bob bought a map", "--engine", "constrained", "--articulation", "0.8",
+                                       "-o", str(tmp_path / "c.png")])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["say", "bob", "--engine", "constrained", "-o", str(tmp_path / "c.json")])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["say", "bob", "--engine", "constrained", "--articulation", "2",
+                                       "-o", str(tmp_path / "x.json")])
+    assert result.exit_code == 2 and "--articulation" in result.output
+
+
+def test_an_empty_utterance_is_rejected():
+    with pytest.raises(InputError, match="no phones"):
+        Utterance.from_segments([])
