@@ -12,5 +12,6 @@ from .engines import (
 from .targets import Targets, default_dominance, default_range, make_targets
 from .track import Track, frame_times, synthesize_track
 
-__all__ = ["ENGINE_NAMES", "ENGINES", "Targets", "Track", "default_dominance", "default_range", "dominance", "dominance_weights",
-           "frame_times", "interpolate", "interpolate_weights", "make_targets", "sine_transition", "synthesize_track"]
+__all__ = ["ENGINE_NAMES", "ENGINES", "Targets", "Track", "default_dominance", "default_range", "dominance",
+           "dominance_weights", "frame_times", "interpolate", "interpolate_weights", "make_targets", "sine_transition",
+           "synthesize_track"]
