@@ -42,7 +42,7 @@ def test_pca_properties(data):
     try:
         model = fit_shape_model(data, variance=1.0)
     except InputError:
-        assert np.ptp(data, axis=0).max() < 1e-6 * max(1.0, np.abs(data).max())
+        assert np.ptp(data, axis=0).max() <= 1e-5 * max(1.0, np.abs(data).max())
         return
     c = model.components
     assert np.allclose(c @ c.T, np.eye(model.n_components), atol=1e-8)

@@ -145,6 +145,27 @@ def baseline_ms(track, visemes, frames=12):
     return skimage_ms, opencv_ms
 
 
+def constrained_solve_ms(visemes, seconds_list=(10, 60, 600)):
+    """Time the constrained engine (all components) on utterances of the given lengths."""
+    from imagehead.trajectory import make_targets
+    from imagehead.trajectory.constrained import constrained, gamma_for
+
+    model = imagehead.shape_model(visemes)
+    base = imagehead.utterance_from_text(TEN_SECONDS)
+    out = {}
+    for seconds in seconds_list:
+        segments, offset = [], 0.0
+        while offset < seconds:
+            segments += [(p, a + offset, b + offset) for p, a, b in base]
+            offset += base.bounds[-1]
+        targets = make_targets(imagehead.Utterance.from_segments(segments), visemes, model)
+        times = np.arange(0, targets.end, 0.04)
+        start = time.perf_counter()
+        constrained(times, targets, gamma=gamma_for(model.variances, 0.5))
+        out[seconds] = (1000 * (time.perf_counter() - start), len(targets), offset)
+    return out
+
+
 def end_to_end(text, output):
     start = time.perf_counter()
     summary = imagehead.say(text, output)
@@ -191,6 +212,9 @@ def main():
             results["skimage_piecewise_affine_ms_512"], results["opencv_tps_ms_512"] = skimage_ms, opencv_ms
             print(f"same morph with scikit-image PiecewiseAffineTransform: {skimage_ms:.1f} ms a frame; "
                   f"with OpenCV ThinPlateSplineShapeTransformer.warpImage: {opencv_ms:.1f} ms a frame")
+    for seconds, (ms, n, real) in constrained_solve_ms(visemes).items():
+        results[f"constrained_solve_ms_{seconds}s"] = ms
+        print(f"constrained engine, {real:.0f} s utterance ({n} targets), all components: {ms:.0f} ms")
     factor, summary = end_to_end(TEN_SECONDS, args.out / "bench_10s.mp4")
     results["end_to_end_realtime_10s"] = factor
     print(f"end to end, text to MP4 (512x512): {factor:.1f}x real time ({summary})")

@@ -13,6 +13,7 @@ import click
 from .. import __version__
 from ..errors import ImageheadError
 from .cues_cmd import cues
+from .fit_cmd import fit
 from .inspect_cmd import inspect
 from .phones import phones
 from .plot import plot
@@ -56,5 +57,5 @@ def main(verbose, quiet):
     logging.basicConfig(level=level, format="imagehead: %(message)s")
 
 
-for command in (say_command, sync_command, render_command, phones, cues, inspect, plot):
+for command in (say_command, sync_command, render_command, phones, cues, inspect, plot, fit):
     main.add_command(command)

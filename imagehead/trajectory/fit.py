@@ -1,0 +1,187 @@
+"""Fitting dominance functions to a captured trajectory (thesis 5.2.1, eq. 5.3; A.3.3).
+
+minimise  sum_t (G(t) - F(t))^2  over the targets T, the dominances alpha,
+the rates theta (before and after each target) and the shape c, where G is
+the captured trajectory and F the dominance blend of eq. (5.2).
+
+Parameters are shared by every target with the same viseme label. The search
+is the simulated annealing of table A.2 over alpha, theta and c (the
+landscape has many local minima and no useful derivatives, thesis 5.2.1).
+For fixed alpha, theta and c the blend is linear in the targets, so each
+evaluation solves for the best targets exactly by least squares instead of
+searching them too: the same minimum, reached in far fewer steps.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["DominanceFit", "fit_dominance"]
+
+
+@dataclass(frozen=True)
+class DominanceFit:
+    """The result of :func:`fit_dominance`.
+
+    Attributes
+    ----------
+    labels : tuple of str
+        The viseme labels fitted (one parameter set each).
+    target, alpha, theta_back, theta_fwd : (n_labels,) ndarray
+    c : float
+    rms : float
+        Root-mean-square error of the fit, in the trajectory's units.
+    relative_rms : float
+        ``rms`` over the trajectory's range.
+    fitted : (n_times,) ndarray
+        F(t) with the fitted parameters.
+    iterations : int
+    seconds : float
+    """
+
+    labels: tuple
+    target: np.ndarray
+    alpha: np.ndarray
+    theta_back: np.ndarray
+    theta_fwd: np.ndarray
+    c: float
+    rms: float
+    relative_rms: float
+    fitted: np.ndarray
+    iterations: int
+    seconds: float
+
+    def exaggeration(self, observed):
+        """How far each fitted target lies beyond the trajectory's own range (0 inside it).
+
+        The thesis notes fitted targets are "extreme exaggerations" of the
+        visible poses; this measures it in units of the trajectory's range.
+        """
+        observed = np.asarray(observed, dtype=np.float64)
+        lo, hi = observed.min(), observed.max()
+        span = max(hi - lo, 1e-12)
+        return np.maximum(0.0, np.maximum(lo - self.target, self.target - hi)) / span
+
+    def as_dict(self):
+        """JSON-ready parameters per label, with the fit's error."""
+        return {
+            "c": self.c, "rms": self.rms, "relative_rms": self.relative_rms, "iterations": self.iterations,
+            "visemes": {label: {"target": float(t), "alpha": float(a), "theta_back": float(b), "theta_fwd": float(f)}
+                        for label, t, a, b, f in zip(self.labels, self.target, self.alpha, self.theta_back,
+                                                     self.theta_fwd, strict=True)},
+        }
+
+
+def _blend_matrix(times, target_times, owner, n_labels, log_alpha, log_theta_back, log_theta_fwd, c):
+    """W with F = W @ T: each label's normalised dominance at every time (eq. 5.2)."""
+    tau = target_times[None, :] - times[:, None]
+    theta = np.where(tau >= 0, np.exp(log_theta_back)[owner][None, :], np.exp(log_theta_fwd)[owner][None, :])
+    log_d = log_alpha[owner][None, :] - theta * np.abs(tau) ** c
+    log_d -= log_d.max(axis=1, keepdims=True)
+    d = np.exp(log_d)
+    d /= d.sum(axis=1, keepdims=True)
+    weights = np.zeros((len(times), n_labels))
+    np.add.at(weights.T, owner, d.T)
+    return weights
+
+
+def fit_dominance(times, observed, target_times, target_labels, *, iterations=8000, seconds=30.0, seed=0,
+                  initial_reach=0.07, initial_c=1.5):
+    """Fit dominance parameters per viseme label to a captured trajectory by simulated annealing.
+
+    Parameters
+    ----------
+    times : (n_times,) array_like
+        Sample times of the captured trajectory (seconds).
+    observed : (n_times,) array_like
+        The captured trajectory G(t) (one parameter, any units).
+    target_times : (n_targets,) array_like
+        Target times (phone centres), strictly increasing.
+    target_labels : sequence of str
+        Each target's viseme label; labels share parameters.
+    iterations : int
+        Mutations to try (table A.2's maxDepth).
+    seconds : float
+        Stop after this long whatever the count (bounded time).
+    seed : int
+        Seed of the mutations: the same inputs give the same fit.
+    initial_reach, initial_c : float
+        Starting point: every theta = reach ** -c, every alpha = 1.
+
+    Returns
+    -------
+    DominanceFit
+
+    Raises
+    ------
+    InputError
+        For mismatched or empty inputs.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    observed = np.asarray(observed, dtype=np.float64)
+    target_times = np.asarray(target_times, dtype=np.float64)
+    if times.ndim != 1 or times.shape != observed.shape or len(times) < 3:
+        raise InputError(f"the captured trajectory needs matching 1-D times and values (3 or more), "
+                         f"got {times.shape} and {observed.shape}")
+    if not np.all(np.isfinite(observed)):
+        raise InputError("the captured trajectory has values that are not numbers")
+    if len(target_times) != len(target_labels) or len(target_times) == 0:
+        raise InputError("every target needs a time and a label")
+    labels = tuple(dict.fromkeys(target_labels))
+    owner = np.array([labels.index(label) for label in target_labels])
+    n = len(labels)
+    rng = np.random.default_rng(seed)
+    state = {"log_alpha": np.zeros(n), "log_theta_back": np.full(n, -initial_c * np.log(initial_reach)),
+             "log_theta_fwd": np.full(n, -initial_c * np.log(initial_reach)), "c": float(initial_c)}
+
+    # A label whose dominance barely reaches any sample is undetermined: a
+    # faint ridge towards the trajectory's mean keeps its target finite
+    # without moving the determined ones.
+    ridge = 1e-4 * len(times)
+    centre = float(observed.mean())
+
+    def evaluate(s):
+        weights = _blend_matrix(times, target_times, owner, n, s["log_alpha"], s["log_theta_back"],
+                                s["log_theta_fwd"], s["c"])
+        system = weights.T @ weights + ridge * np.eye(n)
+        targets = np.linalg.solve(system, weights.T @ observed + ridge * centre)
+        residual = observed - weights @ targets
+        return float(residual @ residual), targets
+
+    energy, targets = evaluate(state)
+    best, best_energy, best_targets = dict(state), energy, targets
+    scale = max(float(np.var(observed)) * len(observed), 1e-12)
+    temperature = 1e-3 * scale
+    started = time.perf_counter()
+    done = 0
+    for done in range(1, iterations + 1):
+        if time.perf_counter() - started > seconds:
+            break
+        mutant = {key: (value.copy() if isinstance(value, np.ndarray) else value) for key, value in state.items()}
+        key = rng.choice(["log_alpha", "log_theta_back", "log_theta_fwd", "c"], p=[0.3, 0.3, 0.3, 0.1])
+        step = 0.5 * (1.0 - done / (iterations + 1)) + 0.02
+        if key == "c":
+            mutant["c"] = float(np.clip(mutant["c"] * np.exp(rng.normal(0, step * 0.5)), 0.3, 4.0))
+        else:
+            i = rng.integers(n)
+            mutant[key][i] += rng.normal(0, step)
+        mutant["log_alpha"] -= mutant["log_alpha"].max()  # only ratios of alpha matter (eq. 5.2)
+        mutant_energy, mutant_targets = evaluate(mutant)
+        if mutant_energy < best_energy:
+            best, best_energy, best_targets = mutant, mutant_energy, mutant_targets
+            state, energy = mutant, mutant_energy
+        elif rng.random() < np.exp(-(mutant_energy - energy) / temperature):  # BOLTZMANN of table A.2
+            state, energy = mutant, mutant_energy
+        temperature *= 0.999
+    weights = _blend_matrix(times, target_times, owner, n, best["log_alpha"], best["log_theta_back"],
+                            best["log_theta_fwd"], best["c"])
+    fitted = weights @ best_targets
+    rms = float(np.sqrt(best_energy / len(observed)))
+    span = max(float(np.ptp(observed)), 1e-12)
+    return DominanceFit(labels=labels, target=best_targets, alpha=np.exp(best["log_alpha"]),
+                        theta_back=np.exp(best["log_theta_back"]), theta_fwd=np.exp(best["log_theta_fwd"]),
+                        c=best["c"], rms=rms, relative_rms=rms / span, fitted=fitted, iterations=done,
+                        seconds=time.perf_counter() - started)
