@@ -15,6 +15,7 @@ from ..errors import ImageheadError
 from .cues_cmd import cues
 from .fit_cmd import fit
 from .inspect_cmd import inspect
+from .label_cmd import label
 from .phones import phones
 from .plot import plot
 from .video import render_command, say_command, sync_command
@@ -57,5 +58,5 @@ def main(verbose, quiet):
     logging.basicConfig(level=level, format="imagehead: %(message)s")
 
 
-for command in (say_command, sync_command, render_command, phones, cues, inspect, plot, fit):
+for command in (say_command, sync_command, render_command, phones, cues, label, inspect, plot, fit):
     main.add_command(command)

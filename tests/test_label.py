@@ -1,0 +1,249 @@
+import http.client
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import imagehead
+from imagehead.cli import main
+from imagehead.label import LabelServer, check_manifest
+from imagehead.visemes import sample_visemes_path
+
+
+@pytest.fixture
+def face(tmp_path):
+    root = tmp_path / "face"
+    shutil.copytree(sample_visemes_path(), root)
+    return root
+
+
+@pytest.fixture
+def server(face):
+    srv = LabelServer(face, 0)
+    thread = threading.Thread(target=srv.serve_forever, daemon=True)
+    thread.start()
+    yield srv
+    srv.shutdown()
+    srv.server_close()
+
+
+def request(srv, method, path, body=None, headers=None, host=None):
+    connection = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=10)
+    # http.client would send Host itself; put the one the test wants.
+    connection.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+    connection.putheader("Host", host or f"127.0.0.1:{srv.port}")
+    data = json.dumps(body).encode() if body is not None else b""
+    for key, value in (headers or {}).items():
+        connection.putheader(key, value)
+    connection.putheader("Content-Length", str(len(data)))
+    connection.endheaders(data)
+    reply = connection.getresponse()
+    try:
+        return reply.status, reply.read()
+    finally:
+        connection.close()
+
+
+def test_page_and_set_are_served(server):
+    status, page = request(server, "GET", "/")
+    assert status == 200 and server.token.encode() in page
+    status, body = request(server, "GET", "/api/set")
+    data = json.loads(body)
+    assert status == 200 and data["manifest"]["visemes"][0]["label"] == "rest"
+    assert data["checks"]["loads"] and not data["checks"]["problems"] and len(data["checks"]["variance"]) == 4
+    status, image = request(server, "GET", "/image/open.png")
+    assert status == 200 and image[:8] == b"\x89PNG\r\n\x1a\n"
+    status, preview = request(server, "GET", "/api/preview?label=open&alpha=0.5")
+    assert status == 200 and preview[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("path", [
+    "/image/../visemes.json", "/image/%2e%2e/visemes.json", "/image/..%2f..%2fetc%2fpasswd", "/image//etc/passwd",
+    "/image/%2Fetc%2Fpasswd", "/image/visemes.json", "/../../etc/passwd", "/image/nope.png",
+])
+def test_only_the_sets_images_are_served(server, path):
+    status, body = request(server, "GET", path)
+    assert status == 404 and b"root:" not in body
+
+
+def test_a_symlink_out_of_the_set_is_refused(server, face, tmp_path):
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(b"\x89PNG secret")
+    (face / "link.png").symlink_to(secret)
+    data = json.loads((face / "visemes.json").read_text())
+    data["visemes"][1]["image"] = "link.png"
+    (face / "visemes.json").write_text(json.dumps(data))
+    status, body = request(server, "GET", "/image/link.png")
+    assert status == 404 and b"secret" not in body
+
+
+def test_foreign_hosts_origins_and_missing_tokens_are_refused(server, face):
+    before = (face / "visemes.json").read_bytes()
+    manifest = json.loads(before)
+    assert request(server, "GET", "/", host="evil.example:80")[0] == 403
+    assert request(server, "GET", "/api/set", host=f"attacker.test:{server.port}")[0] == 403
+    assert request(server, "GET", "/api/set", headers={"Origin": "http://evil.example"})[0] == 403
+    token = {"X-Imagehead-Token": server.token, "Content-Type": "application/json"}
+    assert request(server, "POST", "/api/save", manifest, headers={**token, "Origin": "http://evil.example"})[0] == 403
+    assert request(server, "POST", "/api/save", manifest, headers={"Content-Type": "application/json"})[0] == 403
+    assert request(server, "POST", "/api/save", manifest, headers={**token, "X-Imagehead-Token": "guess"})[0] == 403
+    assert (face / "visemes.json").read_bytes() == before
+
+
+def test_saves_are_atomic_keep_a_backup_and_load(server, face):
+    manifest = json.loads((face / "visemes.json").read_text())
+    original = json.loads((face / "visemes.json").read_text())
+    manifest["visemes"][9]["points"][40] = [250.5, 410.25]
+    headers = {"X-Imagehead-Token": server.token, "Origin": f"http://127.0.0.1:{server.port}"}
+    status, body = request(server, "POST", "/api/save", manifest, headers=headers)
+    assert status == 200 and json.loads(body)["saved"]
+    saved = imagehead.load_visemes(face)
+    assert list(saved.geometry("open")[40]) == [250.5, 410.25]
+    assert json.loads((face / "visemes.json.bak").read_text()) == original
+    assert not list(face.glob(".*part*"))
+    status, body = request(server, "POST", "/api/save", {"nonsense": 1}, headers=headers)
+    assert status == 400 and imagehead.load_visemes(face).geometry("open")[40][0] == 250.5
+
+
+def test_checks_find_what_a_labeller_gets_wrong(face):
+    data = json.loads((face / "visemes.json").read_text())
+    names = [landmark["name"] for landmark in data["landmarks"]]
+    open_ = data["visemes"][9]["points"]
+    open_[names.index("upper_inner_mid")] = [256, 300]  # above the outer lip
+    open_[names.index("chin")] = [700, 450]  # outside the image
+    rounded = data["visemes"][7]["points"]
+    rounded[names.index("upper_outer_l1")], rounded[names.index("upper_outer_r1")] = \
+        rounded[names.index("upper_outer_r1")], rounded[names.index("upper_outer_l1")]  # the contour folds
+    report = check_manifest(face, data)
+    messages = [f"{p['viseme']}: {p['message']}" for p in report["problems"]]
+    assert any("open: chin is outside the image" in m for m in messages)
+    assert any("open: inner lip crosses the outer lip at upper_inner_mid" in m for m in messages)
+    assert any("rounded: the outer lip contour folds" in m for m in messages)
+
+
+def test_killing_the_server_during_saves_leaves_a_manifest_that_loads(face):
+    process = subprocess.Popen([sys.executable, "-m", "imagehead", "label", str(face), "--port", "0", "--no-browser"],
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        line = process.stderr.readline()
+        port = int(re.search(r"127\.0\.0\.1:(\d+)", line).group(1))
+        page = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        page.request("GET", "/")
+        token = re.search(rb'const TOKEN = "([^"]+)"', page.getresponse().read()).group(1).decode()
+        page.close()
+        manifest = json.loads((face / "visemes.json").read_text())
+        body = json.dumps(manifest).encode()
+        stop = time.monotonic() + 0.6
+        count = 0
+        while time.monotonic() < stop:
+            manifest["visemes"][9]["points"][40][0] = 250 + count % 7
+            body = json.dumps(manifest).encode()
+            connection = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            connection.request("POST", "/api/save", body, {"X-Imagehead-Token": token})
+            if count == 5:
+                process.send_signal(signal.SIGKILL)  # in the middle of the stream of saves
+            try:
+                connection.getresponse().read()
+            except (ConnectionError, http.client.HTTPException, OSError):
+                break
+            finally:
+                connection.close()
+            count += 1
+    finally:
+        process.kill()
+        process.wait()
+        process.stderr.close()
+    assert imagehead.load_visemes(face).geometry("open")[40][0] in range(250, 257)
+
+
+def test_a_new_set_from_photographs(tmp_path):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for label in ("rest", "open", "rounded"):
+        shutil.copyfile(sample_visemes_path() / f"{label}.png", photos / f"{label}.png")
+    target = tmp_path / "mine"
+    from imagehead.label import new_set
+
+    new_set(target, [photos / f"{label}.png" for label in ("rest", "open", "rounded")])
+    v = imagehead.load_visemes(target)
+    assert v.labels == ("rest", "open", "rounded") and len(v.names) == 52
+    # The template lands on the face: the nose tip near the sample's own.
+    truth = imagehead.load_visemes().geometry("rest")[v.names.index("nose_tip")]
+    assert np.hypot(*(v.geometry("rest")[v.names.index("nose_tip")] - truth)) < 25
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["label", "{tmp}/missing", "--no-browser"], "does not exist"),
+    (["label", "{tmp}/empty", "--no-browser"], "has no visemes.json"),
+    (["label", "{tmp}/new", "--new", "--images", "{tmp}/notes.txt", "--images", "{tmp}/notes.txt"], "is not an image"),
+    (["label", "{tmp}/newer", "--no-browser"], "schema version 9 is newer"),
+])
+def test_label_bad_input(tmp_path, args, message):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "notes.txt").write_text("hello")
+    (tmp_path / "newer").mkdir()
+    (tmp_path / "newer" / "visemes.json").write_text(json.dumps({"schema": "imagehead.visemes", "version": 9}))
+    result = CliRunner().invoke(main, [a.format(tmp=tmp_path) for a in args])
+    assert result.exit_code == 2, result.output
+    assert message in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_a_port_in_use_says_so(server, face):
+    result = CliRunner().invoke(main, ["label", str(face), "--port", str(server.port), "--no-browser"])
+    assert result.exit_code == 2 and f"try another port with --port, e.g. --port {server.port + 1}" in result.output
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)")
+def test_drag_undo_save_reload_in_a_real_browser(server, face, tmp_path):
+    from playwright.sync_api import expect, sync_playwright
+
+    names = [landmark["name"] for landmark in json.loads((face / "visemes.json").read_text())["landmarks"]]
+    index = names.index("lower_inner_mid")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run"])
+        try:
+            page = browser.new_page(viewport={"width": 1300, "height": 800})
+            page.goto(server.url)
+            expect(page.locator("#status")).to_have_text("ready")
+            page.click("#viseme-9")  # open
+            point = page.locator(f"#pt-{index}")
+            box = point.bounding_box()
+            x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+            page.mouse.move(x, y)
+            page.mouse.down()
+            page.mouse.move(x + 15, y + 25, steps=5)
+            page.mouse.up()
+            expect(page.locator("#status")).to_have_text("saved")
+            before = imagehead.load_visemes().geometry("open")
+            after = imagehead.load_visemes(face).geometry("open")
+            moved = np.nonzero(np.any(before != after, axis=1))[0]
+            assert list(moved) == [index]
+            assert after[index][1] > before[index][1] + 5  # dragged down, in image pixels
+            page.click("#undo")
+            expect(page.locator("#status")).to_have_text("saved")
+            assert np.array_equal(imagehead.load_visemes(face).geometry("open"), before)
+            page.click("#redo")
+            expect(page.locator("#status")).to_have_text("saved")
+            dropped = imagehead.load_visemes(face).geometry("open")[index]
+            page.reload()
+            expect(page.locator("#status")).to_have_text("ready")
+            page.click("#viseme-9")
+            cx = float(page.locator(f"#pt-{index}").get_attribute("cx"))
+            cy = float(page.locator(f"#pt-{index}").get_attribute("cy"))
+            assert (cx, cy) == pytest.approx(tuple(dropped), abs=1e-3)
+            page.screenshot(path=str(tmp_path / "label.png"))
+        finally:
+            browser.close()
