@@ -61,7 +61,7 @@ class Summary:
 
 
 def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0, size=None, variance=0.99,
-               kernel="tps", progress=None, **engine_options):
+               kernel="tps", progress=None, mesh=None, **engine_options):
     """Render an Utterance on a face into `output`.
 
     Parameters
@@ -83,6 +83,10 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
         RBF kernel of the warps.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame.
+    mesh : str or os.PathLike, optional
+        3D mode: a GLB head with one morph target per viseme ('sample' for
+        the bundled head); see :func:`imagehead.mesh.synthesize_mesh` for
+        the outputs it adds (``.glb``, ``name_%05d.obj``).
     **engine_options
         Constrained engine: ``articulation``, ``gamma``, ``relax``,
         ``constraints`` (see :func:`imagehead.trajectory.synthesize_track`).
@@ -97,6 +101,11 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
         For an output no sink knows, a missing or unwritable directory, a
         bad size or fps, and anything the stages reject.
     """
+    if mesh is not None:
+        from .mesh import synthesize_mesh
+
+        return synthesize_mesh(utterance, output, mesh=mesh, engine=engine, fps=fps, size=size, variance=variance,
+                               progress=progress, **engine_options)
     started = time.perf_counter()
     kind = output_kind(output)
     check_output_dir(output)
@@ -131,15 +140,24 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
                    time.perf_counter() - started, folds=len(renderer.folds))
 
 
+def _check_output(output, options):
+    if options.get("mesh") is not None:
+        from .mesh.pipeline import _kind
+
+        _kind(output)
+    else:
+        output_kind(output)
+
+
 def say(text, output, *, tts="espeak", voice=None, rate=175, **options):
     """Speak `text` and render it: text -> TTS -> video. Options as for :func:`synthesize`."""
-    output_kind(output)  # reject a bad output before synthesizing speech
+    _check_output(output, options)  # reject a bad output before synthesizing speech
     return synthesize(utterance_from_text(text, tts=tts, voice=voice, rate=rate), output, **options)
 
 
 def sync(audio, text, output, **options):
     """Align recorded speech to its transcript and render it. Options as for :func:`synthesize`."""
-    output_kind(output)
+    _check_output(output, options)
     return synthesize(utterance_from_audio(audio, text), output, **options)
 
 
@@ -152,7 +170,7 @@ def render_timings(timings, output, *, audio=None, tier=None, alphabet="arpabet"
         Also when the timings and the audio differ in length by more than
         :data:`AUDIO_MISMATCH_S`.
     """
-    output_kind(output)
+    _check_output(output, options)
     utterance = utterance_from_timings(timings, audio=audio, tier=tier, alphabet=alphabet)
     if audio is not None:
         audio_end = utterance.audio.shape[0] / utterance.sr

@@ -20,6 +20,9 @@ def output_options(command):
         click.option("--size", metavar="W[xH]", help="Output size, aspect kept (default: the images' size)."),
         click.option("--kernel", type=click.Choice(["tps", "inverse_multiquadric", "multiquadric", "gaussian"]),
                      default="tps", show_default=True, help="RBF kernel of the warps."),
+        click.option("--mesh", metavar="FILE.glb",
+                     help="3D mode: a GLB head with one morph target per viseme ('sample': the bundled head). "
+                          "Adds outputs .glb (morph-weight animation) and name_%05d.obj/.ply."),
     ]
     for option in reversed(options):
         command = option(command)
@@ -50,8 +53,10 @@ def _run(function, *args, fps, **kwargs):
     return summary
 
 
-def _render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel):
+def _render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh=None):
     options = dict(visemes=visemes_dir, engine=engine, fps=fps, variance=variance, size=size, kernel=kernel)
+    if mesh is not None:
+        options = dict(mesh=mesh, engine=engine, fps=fps, variance=variance, size=size)
     if engine == "constrained":
         options.update(articulation=articulation, relax=relax)
     return options
@@ -66,11 +71,11 @@ def _render_options(visemes_dir, engine, articulation, relax, fps, variance, siz
 @click.option("--rate", type=click.IntRange(80, 450), default=175, show_default=True,
               help="espeak speaking rate, words per minute.")
 @reports_errors
-def say_command(text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, tts, voice,
-                rate):
+def say_command(text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, mesh, tts,
+                voice, rate):
     """Speak TEXT and render the talking face with the speech in it."""
     _run(say, text, output, tts=tts, voice=voice, rate=rate,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
 
 
 @click.command("sync")
@@ -78,10 +83,10 @@ def say_command(text, visemes_dir, engine, articulation, relax, fps, variance, o
 @click.option("--text", required=True, help="Transcript of AUDIO.")
 @output_options
 @reports_errors
-def sync_command(audio, text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel):
+def sync_command(audio, text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, mesh):
     """Align recorded speech AUDIO to --text and render the talking face with it."""
     _run(sync, audio, text, output,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
 
 
 @click.command("render")
@@ -93,7 +98,7 @@ def sync_command(audio, text, visemes_dir, engine, articulation, relax, fps, var
 @output_options
 @reports_errors
 def render_command(timings, audio, tier, alphabet, visemes_dir, engine, articulation, relax, fps, variance, output,
-                   size, kernel):
+                   size, kernel, mesh):
     """Render phone TIMINGS (.segs .lab .TextGrid .csv .json), with --audio muxed in when given."""
     _run(render_timings, timings, output, audio=audio, tier=tier, alphabet=alphabet,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel))
+         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
