@@ -48,6 +48,16 @@ def _log_dominance(times, targets):
     return np.log(targets.alpha)[None] - theta * np.abs(tau) ** targets.c[None]
 
 
+def _normalised_dominance(times, targets):
+    """``D_i(t) / sum_j D_j(t)`` for a block of times: (n_times, n_targets, n_components)."""
+    log_d = _log_dominance(times, targets)
+    # Normalise in the log domain: far from every target the dominances
+    # underflow to zero, their ratios do not.
+    log_d -= log_d.max(axis=1, keepdims=True)
+    d = np.exp(log_d)
+    return d / d.sum(axis=1, keepdims=True)
+
+
 def dominance_weights(times, targets, *, chunk=512):
     """Each target's normalised share of every parameter, eq. (5.2).
 
@@ -64,24 +74,17 @@ def dominance_weights(times, targets, *, chunk=512):
     times = np.asarray(times, dtype=np.float64)
     out = np.empty((len(times), len(targets), targets.params.shape[1]))
     for start in range(0, len(times), chunk):
-        log_d = _log_dominance(times[start:start + chunk], targets)
-        # Normalise in the log domain: far from every target the dominances
-        # underflow to zero, their ratios do not.
-        log_d -= log_d.max(axis=1, keepdims=True)
-        d = np.exp(log_d)
-        out[start:start + chunk] = d / d.sum(axis=1, keepdims=True)
+        out[start:start + chunk] = _normalised_dominance(times[start:start + chunk], targets)
     return out
 
 
 def _dominance_engine(times, targets, *, chunk=256):
-    """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2)."""
+    """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2), a block of frames at a time."""
     times = np.asarray(times, dtype=np.float64)
     out = np.empty((len(times), targets.params.shape[1]))
     for start in range(0, len(times), chunk):
-        log_d = _log_dominance(times[start:start + chunk], targets)
-        log_d -= log_d.max(axis=1, keepdims=True)
-        d = np.exp(log_d)
-        out[start:start + chunk] = (d * targets.params[None]).sum(axis=1) / d.sum(axis=1)
+        out[start:start + chunk] = (_normalised_dominance(times[start:start + chunk], targets)
+                                    * targets.params[None]).sum(axis=1)
     return out
 
 
@@ -91,6 +94,16 @@ def sine_transition(t, t_i, t_j):
     0 at `t_i`, 1 at `t_j` (where it arrives with zero slope).
     """
     return np.sin(0.5 * np.pi * (t - t_i) / (t_j - t_i))
+
+
+def _bracket(times, targets):
+    """For each time: the targets i, i + 1 around it and the transition phi between them (eq. 6.1)."""
+    times = np.asarray(times, dtype=np.float64)
+    t = targets.times
+    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
+    i = j - 1
+    # Clamping the time (not phi) holds the end targets outside their span.
+    return i, j, sine_transition(np.clip(times, t[i], t[j]), t[i], t[j])
 
 
 def interpolate(times, targets):
@@ -104,29 +117,21 @@ def interpolate(times, targets):
     -------
     params : (n_times, n_components) float ndarray
     """
-    times = np.asarray(times, dtype=np.float64)
-    t = targets.times
-    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
-    i = j - 1
-    # Clamping the time (not phi) holds the end targets outside their span.
-    phi = sine_transition(np.clip(times, t[i], t[j]), t[i], t[j])[:, None]
-    return (1.0 - phi) * targets.params[i] + phi * targets.params[j]
+    i, j, phi = _bracket(times, targets)
+    return (1.0 - phi[:, None]) * targets.params[i] + phi[:, None] * targets.params[j]
 
 
 def interpolate_weights(times, targets):
-    """Each target's share of :func:`interpolate`'s output: (1 - phi, phi) on the two around each time.
+    """Return each target's share of :func:`interpolate`'s output: (1 - phi, phi) on the two around each time.
 
     Returns
     -------
     weights : (n_times, n_targets) float ndarray
     """
-    times = np.asarray(times, dtype=np.float64)
-    t = targets.times
-    j = np.clip(np.searchsorted(t, times, side="right"), 1, len(t) - 1)
-    phi = sine_transition(np.clip(times, t[j - 1], t[j]), t[j - 1], t[j])
-    weights = np.zeros((len(times), len(t)))
-    rows = np.arange(len(times))
-    weights[rows, j - 1] = 1.0 - phi
+    i, j, phi = _bracket(times, targets)
+    weights = np.zeros((len(phi), len(targets.times)))
+    rows = np.arange(len(phi))
+    weights[rows, i] = 1.0 - phi
     weights[rows, j] += phi
     return weights
 
