@@ -49,7 +49,7 @@ def read_trajectory(path, *, component=1, column=None):
     return times, values
 
 
-@click.command("fit")
+@click.command("fit", short_help="Fit dominance functions to a captured trajectory (thesis 5.2.1).")
 @click.argument("trajectory", type=click.Path(dir_okay=False))
 @click.argument("timings", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Parameters (.json).")
