@@ -172,6 +172,7 @@ class FrameRenderer:
         """
         out = [self.image(label) if np.array_equal(self.geometries[label], geometry) else None for label in labels]
         todo = [k for k, image in enumerate(out) if image is None]
+        self.folded = [False] * len(labels)
         if not todo:
             return out
         # The backward maps: for each output pixel, where to read in each source.
@@ -183,7 +184,11 @@ class FrameRenderer:
         fields, (x0, y0) = fast.active_maps()
         fields = [fields] if len(todo) == 1 else fields
         if self.check_folds:
-            self._check_folds(fast, [labels[k] for k in todo], labels, frame)
+            determinants = jacobian_min(fast, per_warp=True)
+            for k, det in zip(todo, determinants, strict=True):
+                self.folded[k] = bool(det <= 0)
+            if determinants.min() <= 0:
+                self.folds.append((frame, tuple(labels), float(determinants.min())))
         for k, field in zip(todo, fields, strict=True):
             # Outside the window nothing moves: only the active area is remapped.
             image = self.image(labels[k])
@@ -193,11 +198,6 @@ class FrameRenderer:
                                                               borderMode=cv2.BORDER_REPLICATE)
             out[k] = warped
         return out
-
-    def _check_folds(self, fast, warped, labels, frame):
-        det = jacobian_min(fast)
-        if det <= 0:
-            self.folds.append((frame, tuple(labels), det))
 
     def fold_warning(self):
         """Return a :class:`FoldWarning` summarising the folds seen so far, or None."""
@@ -223,6 +223,12 @@ class FrameRenderer:
         if alpha > 1 - _INVISIBLE:
             return self.warp_images([second], geometry, frame=index)[0]
         a, b = self.warp_images([first, second], geometry, frame=index)
+        # A warp that folds shows as a smudge where the image tears; when the
+        # other image carries most of the frame, show that one alone.
+        if self.folded[0] and not self.folded[1] and alpha > 0.5:
+            return b
+        if self.folded[1] and not self.folded[0] and alpha < 0.5:
+            return a
         if a.dtype == np.uint8:
             return cv2.addWeighted(a, 1.0 - alpha, b, alpha, 0.0)
         return (1.0 - alpha) * a + alpha * b

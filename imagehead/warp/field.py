@@ -318,21 +318,24 @@ def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, window=None
     return fast.at(points)
 
 
-def jacobian_min(grid):
-    """Smallest Jacobian determinant of ``x -> x + d(x)`` over a field's samples (all its warps).
+def jacobian_min(grid, *, per_warp=False):
+    """Return the smallest Jacobian determinant of ``x -> x + d(x)`` over a field's samples.
 
     Parameters
     ----------
     grid : FastField or one of its grids
+    per_warp : bool
+        Return one value per warp sharing the centres, not the overall minimum.
 
     A value <= 0 means the warp folds the image over itself there.
     """
     grids = grid.grids if isinstance(grid, FastField) else [grid]
-    smallest = np.inf
+    smallest = None
     for g in grids:
         # Forward differences on the (uniform) sample grid.
         d_dx = np.diff(g.samples, axis=1)[:-1] / (g.xs[1] - g.xs[0])
         d_dy = np.diff(g.samples, axis=0)[:, :-1] / (g.ys[1] - g.ys[0])
         det = (1 + d_dx[..., 0::2]) * (1 + d_dy[..., 1::2]) - d_dy[..., 0::2] * d_dx[..., 1::2]
-        smallest = min(smallest, float(det.min()))
-    return smallest
+        per = det.reshape(-1, det.shape[-1]).min(axis=0)
+        smallest = per if smallest is None else np.minimum(smallest, per)
+    return smallest if per_warp else float(smallest.min())
