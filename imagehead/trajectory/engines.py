@@ -78,14 +78,48 @@ def dominance_weights(times, targets, *, chunk=512):
     return out
 
 
-def _dominance_engine(times, targets, *, chunk=256):
-    """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2), a block of frames at a time."""
+def _negligible_beyond(targets):
+    """Seconds beyond which every target's dominance is exactly 0 after normalisation (float64 underflow).
+
+    A target can matter only while its log dominance is within ~745 of the
+    largest at that time; with the smallest rate and exponent that bounds
+    its reach. Infinite when some target never decays.
+    """
+    theta = np.minimum(targets.theta_back, targets.theta_fwd)
+    if np.any(theta <= 0):
+        return np.inf
+    spread = float(np.log(targets.alpha.max()) - np.log(targets.alpha.min()))
+    return float(np.max(((750.0 + spread) / theta) ** (1.0 / targets.c)))
+
+
+def _dominance_engine(times, targets, *, chunk=64):
+    """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2), a block of frames at a time.
+
+    Each block only looks at the targets close enough to matter (see
+    :func:`_negligible_beyond`), so memory and time per frame stay flat
+    however long the utterance; the result is the same to the last bit.
+    """
     times = np.asarray(times, dtype=np.float64)
     out = np.empty((len(times), targets.params.shape[1]))
+    reach = _negligible_beyond(targets)
     for start in range(0, len(times), chunk):
-        out[start:start + chunk] = (_normalised_dominance(times[start:start + chunk], targets)
-                                    * targets.params[None]).sum(axis=1)
+        block = times[start:start + chunk]
+        lo = np.searchsorted(targets.times, block[0] - reach, side="left")
+        hi = np.searchsorted(targets.times, block[-1] + reach, side="right")
+        near = _subset(targets, max(0, min(lo, len(targets) - 1)), max(hi, lo + 1))
+        out[start:start + chunk] = (_normalised_dominance(block, near) * near.params[None]).sum(axis=1)
     return out
+
+
+def _subset(targets, lo, hi):
+    from dataclasses import replace
+
+    pick = slice(lo, hi)
+    return replace(targets, times=targets.times[pick], params=targets.params[pick], labels=targets.labels[pick],
+                   phones=targets.phones[pick], alpha=targets.alpha[pick], theta_back=targets.theta_back[pick],
+                   theta_fwd=targets.theta_fwd[pick], c=targets.c[pick],
+                   lower=None if targets.lower is None else targets.lower[pick],
+                   upper=None if targets.upper is None else targets.upper[pick])
 
 
 def sine_transition(t, t_i, t_j):
