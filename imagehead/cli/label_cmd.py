@@ -47,18 +47,7 @@ def label(directory, port, no_browser, create, images):
     if isinstance(data, dict) and isinstance(data.get("version"), int) and data["version"] > SCHEMA_VERSION:
         raise InputError(f"{manifest}: schema version {data['version']} is newer than this imagehead reads "
                          f"({SCHEMA_VERSION}); upgrade imagehead")
-    from ..label import LabelServer
+    from ..label import serve
 
-    server = LabelServer(root, port)
-    click.echo(f"labelling {root} at {server.url} (Ctrl+C to stop; every change is saved)", err=True)
-    if not no_browser:
-        import threading
-        import webbrowser
-
-        threading.Timer(0.5, webbrowser.open, args=(server.url,)).start()
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.server_close()
+    serve(root, port=port, open_browser=not no_browser, announce=lambda url: click.echo(
+        f"labelling {root} at {url} (Ctrl+C to stop; every change is saved)", err=True))

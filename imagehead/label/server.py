@@ -216,15 +216,28 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         return self._send(200, io.BytesIO(encoded.tobytes()).getvalue(), "image/png")
 
 
-def serve(root, *, port=8765, open_browser=True):
-    """Run the labelling server until interrupted."""
+def serve(root, *, port=8765, open_browser=True, announce=None):
+    """Run the labelling server until interrupted (Ctrl+C).
+
+    Parameters
+    ----------
+    root : str or os.PathLike
+    port : int
+    open_browser : bool
+        Open the page in the default browser.
+    announce : callable, optional
+        Called with the page's address once the server listens.
+    """
     server = LabelServer(root, port)
+    if announce is not None:
+        announce(server.url)
     if open_browser:
         import webbrowser
 
         threading.Timer(0.5, webbrowser.open, args=(server.url,)).start()
     try:
         server.serve_forever()
+    except KeyboardInterrupt:
+        pass
     finally:
         server.server_close()
-    return server
