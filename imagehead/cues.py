@@ -201,11 +201,7 @@ def shape_weights(track, shapes="oculus"):
     """
     table = _check_set(shapes)
     names = VISEME_SETS[shapes]
-    column = {name: i for i, name in enumerate(names)}
-    owner = np.array([column[table[phone]] for phone in track.targets.phones])
-    weights = np.zeros((len(track), len(names)))
-    np.add.at(weights.T, owner, track.target_weights().T)
-    return names, weights
+    return names, track.grouped_weights([table[phone] for phone in track.targets.phones], names)
 
 
 def cue_format_for(path, format=None):

@@ -5,13 +5,13 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+import imagehead
+
 # CI runs the same examples every time (a failure is then the code's, not the
 # draw's); locally hypothesis keeps exploring.
 settings.register_profile("ci", derandomize=True, deadline=None)
 if os.environ.get("CI"):
     settings.load_profile("ci")
-
-import imagehead
 
 DATA = Path(__file__).resolve().parent / "data"
 # Audio, word alignment and measured lip aperture of two GRID corpus clips

@@ -89,9 +89,7 @@ def synthesize_mesh(utterance, output, *, mesh=None, engine="dominance", fps=25.
         sink = FrameSequenceSink(output)
         with sink:
             for index, vertices in enumerate(frames):
-                name = sink.pattern % index
-                trimesh.Trimesh(vertices, visemes.faces, process=False).export(sink._tmp / name)
-                sink.written += 1
+                trimesh.Trimesh(vertices, visemes.faces, process=False).export(sink.next_path())
                 if progress is not None:
                     progress(index + 1, n)
         return done()

@@ -173,15 +173,23 @@ class FrameSequenceSink:
         self._tmp = Path(tempfile.mkdtemp(prefix=".imagehead-frames-", dir=parent))
         return self
 
+    def next_path(self):
+        """Return where the next file goes (in the temporary directory) and count it.
+
+        For files another library writes (meshes); images go through :meth:`write`.
+        """
+        path = self._tmp / (self.pattern % self.written)
+        self.written += 1
+        return path
+
     def write(self, frame):
         """Write the next frame."""
         from ..visemes.images import write_image
 
-        name = self.pattern % self.written
+        path = self.next_path()
         frame = np.asarray(frame)
-        bits = 8 if frame.dtype == np.uint8 or name.lower().endswith(".jpg") else 16
-        write_image(self._tmp / name, frame if frame.dtype == np.uint8 else frame.astype(np.float32), bits=bits)
-        self.written += 1
+        bits = 8 if frame.dtype == np.uint8 or path.suffix.lower() == ".jpg" else 16
+        write_image(path, frame if frame.dtype == np.uint8 else frame.astype(np.float32), bits=bits)
 
     def __exit__(self, kind, value, traceback):
         try:

@@ -59,13 +59,20 @@ class Track:
         # weights of the same targets stand in for it.
         return dominance_weights(self.times, self.targets).mean(axis=2)
 
-    def viseme_weights(self, labels):
-        """Return the frames' weights summed per viseme label: ``(n_frames, len(labels))``."""
-        column = {label: i for i, label in enumerate(labels)}
-        owner = np.array([column[label] for label in self.targets.labels])
-        out = np.zeros((len(self), len(labels)))
+    def grouped_weights(self, groups, names):
+        """Return the frames' target weights summed by group: ``(n_frames, len(names))``.
+
+        ``groups[i]`` is the name (one of `names`) target i counts towards.
+        """
+        column = {name: i for i, name in enumerate(names)}
+        owner = np.array([column[group] for group in groups])
+        out = np.zeros((len(self), len(names)))
         np.add.at(out.T, owner, self.target_weights().T)
         return out
+
+    def viseme_weights(self, labels):
+        """Return the frames' weights summed per viseme label: ``(n_frames, len(labels))``."""
+        return self.grouped_weights(self.targets.labels, labels)
 
     def __len__(self):
         return len(self.times)

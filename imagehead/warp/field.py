@@ -16,7 +16,7 @@ Jacobian of the samples.
 import cv2
 import numpy as np
 
-__all__ = ["FastField", "Window", "dense_maps", "fast_maps", "fast_field_at", "jacobian_min", "DEFAULT_STEP"]
+__all__ = ["FastField", "Window", "dense_maps", "jacobian_min", "DEFAULT_STEP"]
 
 DEFAULT_STEP = 8
 """Pixels between coarse samples."""
@@ -290,32 +290,6 @@ class FastField:
             full[y0:y0 + field.shape[0], x0:x0 + field.shape[1]] = field
             out.append(full)
         return out[0] if self.n_warps == 1 else out
-
-
-def fast_maps(warp, width, height, *, step=DEFAULT_STEP, window=None, fine_region=None, fine_step=2, exact_at=None):
-    """Evaluate `warp` at every pixel: coarse samples everywhere, fine ones in `region`, bicubic upsampling.
-
-    See :class:`FastField` for the parameters.
-
-    Returns
-    -------
-    field : (height, width, 2) float32 ndarray
-        For ``cv2.remap`` (as its one two-channel map): the source position
-        of every output pixel.
-    fast : FastField
-        The samples behind it (for :func:`jacobian_min`).
-    """
-    fast = FastField(warp, width, height, step=step, window=window, fine_region=fine_region, fine_step=fine_step,
-                     exact_at=exact_at)
-    return fast.maps(), fast
-
-
-def fast_field_at(warp, width, height, points, *, step=DEFAULT_STEP, window=None, fine_region=None, fine_step=2,
-                  exact_at=None):
-    """Return the continuous field that :func:`fast_maps` samples, at any `points` ((m, 2))."""
-    fast = FastField(warp, width, height, step=step, window=window, fine_region=fine_region, fine_step=fine_step,
-                     exact_at=exact_at)
-    return fast.at(points)
 
 
 def jacobian_min(grid, *, per_warp=False):
