@@ -21,7 +21,9 @@ def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0
     utterance : Utterance
     visemes : VisemeSet or str or os.PathLike, optional
         A loaded set or its directory; default: the bundled sample face.
-    engine : {'dominance', 'interpolate'}
+    engine : str
+        A registered engine (:data:`imagehead.trajectory.ENGINES`):
+        'dominance', 'interpolate', 'constrained', ...
     fps : float
         Frames per second of the track.
     variance, n_components
@@ -29,8 +31,8 @@ def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0
     model : ShapeModel, optional
         A model fitted already (then `variance` and `n_components` are unused).
     **engine_options
-        For the constrained engine: ``articulation``, ``gamma``, ``relax``,
-        ``constraints`` (see :func:`imagehead.trajectory.synthesize_track`).
+        The engine's options, e.g. for 'constrained': ``articulation``,
+        ``gamma``, ``relax``, ``constraints``.
 
     Returns
     -------

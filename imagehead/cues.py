@@ -16,24 +16,28 @@ import io
 import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from xml.sax.saxutils import escape
 
 import numpy as np
 
 from ._io import write_text_atomic
 from .errors import InputError
+from .render.sinks import SinkType, register_sink
 from .speech.phoneset import PHONES
 from .visemes.maps import MAPS, VISEME_SETS
 
 __all__ = ["Cue", "SHAPE_SETS", "CUE_FORMATS", "rest_shape", "closed_shape", "shape_parameters", "frame_shapes",
            "make_cues", "shape_weights",
-           "format_cues", "write_cues", "cue_format_for"]
+           "format_cues", "write_cues", "cue_format_for", "cue_file", "CueSink", "MAX_HOLD_S"]
 
 SHAPE_SETS = ("rhubarb", "rhubarb_basic", "preston_blair", "oculus", "default")
 """Mouth-shape sets cues can use (see :mod:`imagehead.visemes.maps`)."""
 CUE_FORMATS = {"tsv": ".tsv", "json": ".json", "xml": ".xml", "moho": ".dat", "csv": ".csv", "weights": ".csv"}
 """Cue file formats and their usual suffixes."""
 _BILABIALS = ("p", "b", "m", "bh")
+MAX_HOLD_S = 10.0
+"""Longest minimum hold or pause (seconds) cues accept: beyond it no mouth would move."""
 
 
 @dataclass(frozen=True)
@@ -152,8 +156,10 @@ def make_cues(track, utterance, visemes, *, shapes="rhubarb", min_hold=0.08, min
     cues : list of Cue
         Contiguous, from the first frame to the end of the utterance.
     """
-    if min_hold < 0:
-        raise InputError(f"min_hold={min_hold} must be >= 0 seconds")
+    if not (isinstance(min_hold, (int, float)) and 0 <= min_hold <= MAX_HOLD_S):
+        raise InputError(f"min_hold={min_hold!r} (--min-hold) must be from 0 to {MAX_HOLD_S:g} seconds")
+    if not (isinstance(min_pause, (int, float)) and 0 <= min_pause <= MAX_HOLD_S):
+        raise InputError(f"min_pause={min_pause!r} must be from 0 to {MAX_HOLD_S:g} seconds")
     labels, protected = frame_shapes(track, utterance, visemes, shapes=shapes, min_pause=min_pause)
     names, params = shape_parameters(shapes, visemes, track.model)
     names_distance = {a: {b: float(np.sum((params[i] - params[j]) ** 2)) for j, b in enumerate(names)}
@@ -292,3 +298,90 @@ def format_cues(cues, format, *, fps=24.0, duration=None, sound_file="", rest="X
 def write_cues(path, text):
     """Write formatted cues atomically."""
     write_text_atomic(path, text)
+
+
+class CueSink:
+    """Mouth cues as a sink of the render loop: ``say ... -o out.tsv`` (also .xml, .dat).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    job : RenderJob
+    shapes : str
+    format : str, optional
+        Default: from the suffix.
+    min_hold : float
+    sound_file : str
+    """
+
+    def __init__(self, path, job, *, shapes="rhubarb", format=None, min_hold=0.08, sound_file=""):
+        self.path, self.job = path, job
+        self.shapes, self.format = shapes, cue_format_for(path, format)
+        self.min_hold, self.sound_file = min_hold, sound_file
+        self.cues = []
+
+    def __enter__(self):
+        return self
+
+    def write(self, track):
+        """Make the cues of `track` and write them."""
+        utterance = self.job.utterance
+        self.cues = make_cues(track, utterance, self.job.face, shapes=self.shapes, min_hold=self.min_hold)
+        weights = None
+        if self.format == "weights":
+            names, values = shape_weights(track, self.shapes)
+            weights = (names, (track.times, values))
+        write_cues(self.path, format_cues(self.cues, self.format, fps=track.fps, duration=utterance.duration,
+                                          sound_file=self.sound_file, rest=rest_shape(self.shapes),
+                                          weights=weights))
+
+    def __exit__(self, kind, value, traceback):
+        return False
+
+
+register_sink(SinkType("cues", (".tsv", ".xml", ".dat"), CueSink, "track"))
+
+
+def cue_file(utterance, output, *, visemes=None, shapes="rhubarb", format=None, fps=24.0, min_hold=0.08,
+             engine="dominance", variance=0.99, sound_file="", inputs=(), **engine_options):
+    """Mouth cues for an Utterance, written to `output`: the ``imagehead cues`` command as a call.
+
+    Parameters
+    ----------
+    utterance : Utterance
+    output : str or os.PathLike
+        .tsv, .json, .xml (Rhubarb), .dat (Moho/OpenToonz), .csv; or any
+        name with `format` given.
+    visemes : VisemeSet or path, optional
+        Whose shapes drive the trajectory (default: the sample face).
+    shapes : str
+        One of :data:`SHAPE_SETS`.
+    format : str, optional
+        One of :data:`CUE_FORMATS` (default: from the suffix).
+    fps, min_hold, engine, variance, **engine_options
+        As for :func:`make_cues` and :func:`imagehead.animate`.
+    sound_file : str
+        Rhubarb's ``metadata.soundFile``.
+    inputs : iterable of path
+        Files the utterance came from: the output may not replace them.
+
+    Returns
+    -------
+    list of Cue
+    """
+    from .animate import animate
+    from .render.sinks import RenderJob, check_not_input, check_output_dir
+    from .visemes import load_visemes
+
+    fmt = cue_format_for(output, format)
+    _check_set(shapes)
+    check_output_dir(output)
+    face_files = [] if visemes is None else [Path(getattr(visemes, "root", visemes)) / "visemes.json"]
+    check_not_input([output], [*inputs, *face_files])
+    face = visemes if hasattr(visemes, "points") else load_visemes(visemes)
+    track = animate(utterance, face, engine=engine, fps=fps, variance=variance, **engine_options)
+    sink = CueSink(output, RenderJob(track, utterance, face, None), shapes=shapes, format=fmt, min_hold=min_hold,
+                   sound_file=sound_file)
+    with sink:
+        sink.write(track)
+    return sink.cues

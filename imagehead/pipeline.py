@@ -1,67 +1,86 @@
-"""The whole pipeline: speech in, a talking-face video (or frames, or a track) out."""
+"""The whole pipeline: speech in, a talking face (video, frames, meshes, track or cues) out.
 
+One render loop serves every mode: a renderer (2D image morphing, or the 3D
+mesh) yields frames, and the sink registered for the output's suffix takes
+them (see :mod:`imagehead.render.sinks`).
+"""
+
+import logging
 import time
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 from threadpoolctl import threadpool_limits
 
-from .animate import animate
+from . import cues as _cues  # noqa: F401 - registers the cue-file sinks
+from . import mesh as _mesh  # noqa: F401 - registers the GLB and mesh-sequence sinks
+from .animate import animate, shape_model
 from .errors import InputError
-from .render import FoldWarning, FrameRenderer, FrameSequenceSink, VideoSink, check_output_dir, output_kind, write_track
+from .render import FoldWarning, FrameRenderer, RenderJob, check_output
 from .render import output_size as resolve_size
 from .speech import utterance_from_audio, utterance_from_text, utterance_from_timings
+from .summary import Summary
 from .visemes import load_visemes
 
-__all__ = ["Summary", "synthesize", "say", "sync", "render_timings", "AUDIO_MISMATCH_S"]
+__all__ = ["Summary", "synthesize", "say", "sync", "render_timings", "render_track", "AUDIO_MISMATCH_S"]
+
+log = logging.getLogger("imagehead")
 
 AUDIO_MISMATCH_S = 0.1
 """Largest difference (seconds) allowed between a timing file's end and its audio's."""
 
 
-@dataclass(frozen=True)
-class Summary:
-    """What a render produced.
+def _face_inputs(visemes, mesh):
+    """Return the files a render reads from its face, for the never-replace-an-input check."""
+    if mesh is not None:
+        return [] if str(mesh) == "sample" else [mesh]
+    if visemes is None:
+        return []
+    root = Path(getattr(visemes, "root", visemes))
+    return [root, root / "visemes.json", *getattr(visemes, "images", ())]
 
-    Attributes
+
+def render_track(track, output, *, utterance, face, renderer, progress=None, sink=None):
+    """Feed `track` through `renderer` into the sink for `output`: the one render loop.
+
+    Parameters
     ----------
-    path : pathlib.Path
-    kind : {'video', 'frames', 'track'}
-    frames : int
-    fps : float
-    duration : float
-        Seconds of output (frames / fps).
-    size : (int, int) or None
-        Frame width and height (None for a track file).
-    engine : str
-    phones : int
-    seconds : float
-        Wall-clock time the render took.
-    folds : int
-        Warps that folded (see :class:`imagehead.render.FoldWarning`).
+    track : Track
+    output : str or os.PathLike
+    utterance : Utterance
+        Its audio goes into videos (and beside GLBs).
+    face : VisemeSet or MeshVisemes
+    renderer : FrameRenderer or MeshRenderer
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
+    sink : SinkType, optional
+        Default: the one registered for the output's suffix.
+
+    Returns
+    -------
+    int
+        Frames written.
     """
+    mode = "mesh" if hasattr(face, "faces") else "image"
+    sink_type = sink or check_output(output, mode)
+    job = RenderJob(track=track, utterance=utterance, face=face, renderer=renderer)
+    n = len(track)
+    with sink_type.factory(output, job) as out:
+        if sink_type.consumes == "track":
+            out.write(track)
+            if progress is not None:
+                progress(n, n)
+            return n
+        items = renderer.frames(track) if sink_type.consumes == "pixels" else renderer.vertices(track)
+        for index, item in enumerate(items):
+            out.write(item)
+            if progress is not None:
+                progress(index + 1, n)
+    return n
 
-    path: Path
-    kind: str
-    frames: int
-    fps: float
-    duration: float
-    size: tuple | None
-    engine: str
-    phones: int
-    seconds: float
-    folds: int = 0
 
-    def __str__(self):
-        size = f", {self.size[0]}x{self.size[1]}" if self.size else ""
-        speed = f", {self.duration / self.seconds:.1f}x real time" if self.seconds > 0 else ""
-        return (f"{self.path}: {self.kind}, {self.frames} frames at {self.fps:g} fps ({self.duration:.2f} s{size}), "
-                f"{self.phones} phones, {self.engine}{speed}")
-
-
-def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0, size=None, variance=0.99,
-               kernel="tps", progress=None, mesh=None, **engine_options):
+def synthesize(utterance, output, *, visemes=None, mesh=None, engine="dominance", fps=25.0, size=None,
+               variance=0.99, kernel=None, progress=None, inputs=(), **engine_options):
     """Render an Utterance on a face into `output`.
 
     Parameters
@@ -70,26 +89,29 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
     output : str or os.PathLike
         Its suffix picks the sink: ``.mp4``/``.mov`` (H.264 + AAC),
         ``.webm`` (VP9 + Opus), a directory or ``name_%05d.png``/``.exr``
-        (frames), ``.json``/``.csv`` (the track).
+        (frames), ``.json``/``.csv`` (the track), ``.tsv``/``.xml``/``.dat``
+        (mouth cues); in mesh mode also ``.glb`` and ``name_%05d.obj``/``.ply``.
     visemes : VisemeSet or path, optional
         Default: the bundled sample face.
-    engine : {'dominance', 'interpolate'}
+    mesh : str or os.PathLike, optional
+        3D mode: a GLB head with one morph target per viseme ('sample' for
+        the bundled head), instead of `visemes`.
+    engine : str
+        A registered engine: 'dominance', 'interpolate', 'constrained', ...
     fps : float
     size : None, int, str or (int, int)
         Output size, aspect kept: width, or 'WxH' as a bounding box.
     variance : float
         Share of shape variance the PCA model keeps.
-    kernel : str
-        RBF kernel of the warps.
+    kernel : str, optional
+        RBF kernel of the 2D warps (default 'tps'; see :data:`imagehead.warp.KERNELS`).
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame.
-    mesh : str or os.PathLike, optional
-        3D mode: a GLB head with one morph target per viseme ('sample' for
-        the bundled head); see :func:`imagehead.mesh.synthesize_mesh` for
-        the outputs it adds (``.glb``, ``name_%05d.obj``).
+    inputs : iterable of path
+        Files the caller read the utterance from: the output may not replace
+        any of them (the face's files are added).
     **engine_options
-        Constrained engine: ``articulation``, ``gamma``, ``relax``,
-        ``constraints`` (see :func:`imagehead.trajectory.synthesize_track`).
+        The engine's options (``articulation``, ``relax``... for 'constrained').
 
     Returns
     -------
@@ -98,67 +120,75 @@ def synthesize(utterance, output, *, visemes=None, engine="dominance", fps=25.0,
     Raises
     ------
     InputError
-        For an output no sink knows, a missing or unwritable directory, a
-        bad size or fps, and anything the stages reject.
+        For an output no sink writes, one that would replace an input, a
+        missing or unwritable directory, a bad size or fps, options the
+        engine does not take, and anything the stages reject.
     """
-    if mesh is not None:
-        from .mesh import synthesize_mesh
-
-        return synthesize_mesh(utterance, output, mesh=mesh, engine=engine, fps=fps, size=size, variance=variance,
-                               progress=progress, **engine_options)
     started = time.perf_counter()
-    kind = output_kind(output)
-    check_output_dir(output)
-    if visemes is None or not hasattr(visemes, "points"):
-        visemes = load_visemes(visemes)
-    width, height = resolve_size(size, visemes.width, visemes.height, even=kind == "video")
-    track = animate(utterance, visemes, engine=engine, fps=fps, variance=variance, **engine_options)
-    n = len(track)
-    if kind == "track":
-        write_track(track, output, landmark_names=visemes.names, viseme_labels=visemes.labels)
-        return Summary(Path(output), kind, n, track.fps, n / track.fps, None, engine, len(utterance),
-                       time.perf_counter() - started)
-    renderer = FrameRenderer(visemes, track.model, size=(width, height), kernel=kernel)
-    if kind == "video":
-        sink = VideoSink(output, width, height, track.fps, n, audio=utterance.audio, sr=utterance.sr)
+    if mesh is not None and visemes is not None:
+        raise InputError("give either a viseme set (visemes=, --visemes) or a head mesh (mesh=, --mesh), not both")
+    if mesh is not None and kernel is not None:
+        raise InputError("kernel= (--kernel) chooses the 2D image warps; mesh mode has none")
+    sink = check_output(output, "mesh" if mesh is not None else "image",
+                        inputs=[*inputs, *_face_inputs(visemes, mesh)])
+    if mesh is not None:
+        from .mesh import DEFAULT_MESH_SIZE, MeshRenderer, load_mesh_visemes
+
+        face = load_mesh_visemes(mesh)
+        width, height = resolve_size(size or DEFAULT_MESH_SIZE, *DEFAULT_MESH_SIZE, even=sink.kind == "video")
     else:
-        sink = FrameSequenceSink(output)
+        face = visemes if hasattr(visemes, "points") else load_visemes(visemes)
+        width, height = resolve_size(size, face.width, face.height, even=sink.kind == "video")
+    model = shape_model(face, variance=variance)
+    log.info("%d phones, %.2f s; face %s (%d components)", len(utterance), utterance.duration, face.root,
+             model.n_components)
+    track = animate(utterance, face, engine=engine, fps=fps, model=model, **engine_options)
+    log.info("%s engine: %d frames at %g fps", track.engine, len(track), track.fps)
+    if mesh is not None:
+        renderer = MeshRenderer(face, model, size=(width, height))
+    else:
+        renderer = FrameRenderer(face, model, size=(width, height), kernel=kernel or "tps")
     # The warps' small matrix products gain nothing from BLAS threads, whose
     # spinning steals the cores OpenCV's remap runs on (measured: 10.8 ms a
     # frame at 512x512 with them, 6.6 ms without).
     with threadpool_limits(1, user_api="blas"), warnings.catch_warnings():
         warnings.simplefilter("ignore", FoldWarning)  # summarised below, once
-        with sink:
-            for index, frame in enumerate(renderer.frames(track)):
-                sink.write(frame)
-                if progress is not None:
-                    progress(index + 1, n)
+        n = render_track(track, output, utterance=utterance, face=face, renderer=renderer, progress=progress,
+                         sink=sink)
+    notes = []
     warning = renderer.fold_warning()
     if warning is not None:
         warnings.warn(warning, stacklevel=2)
-    return Summary(Path(output), kind, n, track.fps, n / track.fps, (width, height), engine, len(utterance),
-                   time.perf_counter() - started, folds=len(renderer.folds))
+    relaxed = track.info.get("relaxed")
+    if relaxed is not None and (relaxed > 1).any():
+        notes.append("acceleration bound raised x" + ", x".join(f"{r:.2f}" for r in relaxed)
+                     + " to meet the ranges (the articulation asked for could not reach every target)")
+    pixels = sink.consumes == "pixels"
+    return Summary(Path(output), sink.kind, n, track.fps, n / track.fps, (width, height) if pixels else None,
+                   track.engine, len(utterance), time.perf_counter() - started, folds=len(renderer.folds),
+                   notes=tuple(notes))
 
 
-def _check_output(output, options):
-    if options.get("mesh") is not None:
-        from .mesh.pipeline import _kind
-
-        _kind(output)
-    else:
-        output_kind(output)
+def _check_early(output, options, inputs):
+    """Reject a bad output before the front end runs (TTS and alignment take time)."""
+    check_output(output, "mesh" if options.get("mesh") is not None else "image",
+                 inputs=[*inputs, *_face_inputs(options.get("visemes"), options.get("mesh"))])
 
 
 def say(text, output, *, tts="espeak", voice=None, rate=175, **options):
     """Speak `text` and render it: text -> TTS -> video. Options as for :func:`synthesize`."""
-    _check_output(output, options)  # reject a bad output before synthesizing speech
+    _check_early(output, options, ())
     return synthesize(utterance_from_text(text, tts=tts, voice=voice, rate=rate), output, **options)
 
 
-def sync(audio, text, output, **options):
-    """Align recorded speech to its transcript and render it. Options as for :func:`synthesize`."""
-    _check_output(output, options)
-    return synthesize(utterance_from_audio(audio, text), output, **options)
+def sync(audio, text, output, *, force=False, **options):
+    """Align recorded speech to its transcript and render it. Options as for :func:`synthesize`.
+
+    `force` renders even when the transcript covers much less than the
+    speech in the audio (see :func:`imagehead.utterance_from_audio`).
+    """
+    _check_early(output, options, [audio])
+    return synthesize(utterance_from_audio(audio, text, force=force), output, inputs=[audio], **options)
 
 
 def render_timings(timings, output, *, audio=None, tier=None, alphabet="arpabet", **options):
@@ -170,7 +200,8 @@ def render_timings(timings, output, *, audio=None, tier=None, alphabet="arpabet"
         Also when the timings and the audio differ in length by more than
         :data:`AUDIO_MISMATCH_S`.
     """
-    _check_output(output, options)
+    inputs = [timings, audio]
+    _check_early(output, options, inputs)
     utterance = utterance_from_timings(timings, audio=audio, tier=tier, alphabet=alphabet)
     if audio is not None:
         audio_end = utterance.audio.shape[0] / utterance.sr
@@ -179,5 +210,4 @@ def render_timings(timings, output, *, audio=None, tier=None, alphabet="arpabet"
                 f"the timings in {str(timings)!r} end at {utterance.bounds[-1]:.3f} s but the audio "
                 f"{str(audio)!r} lasts {audio_end:.3f} s; they differ by more than {AUDIO_MISMATCH_S * 1000:.0f} ms "
                 "(wrong file?)")
-    return synthesize(utterance, output, **options)
-
+    return synthesize(utterance, output, inputs=inputs, **options)

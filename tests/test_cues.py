@@ -173,8 +173,10 @@ def test_machine_readable_progress(tmp_path):
 @pytest.mark.parametrize(("args", "message"), [
     (["--format", "srt"], "'srt' is not one of"),
     (["--shapes", "zork"], "'zork' is not one of"),
-    (["--fps", "0"], "must be from 1 to 1000"),
-    (["--fps", "2000"], "must be from 1 to 1000"),
+    (["--fps", "0"], "1.0<=x<=1000.0"),
+    (["--fps", "2000"], "1.0<=x<=1000.0"),
+    (["--min-hold", "nan"], "--min-hold"),
+    (["--min-hold", "-1"], "--min-hold"),
 ])
 def test_bad_cue_options(tmp_path, args, message):
     result = CliRunner().invoke(main, ["cues", "hello", "-o", str(tmp_path / "c.tsv"), *args])

@@ -11,11 +11,11 @@ from imagehead.trajectory import (
     dominance,
     dominance_weights,
     frame_times,
+    get_engine,
     interpolate,
     make_targets,
     synthesize_track,
 )
-from imagehead.trajectory.engines import ENGINES
 
 
 def two_targets(alpha=(1.0, 1.0), theta=(0.1, 0.1), c=(1.0, 1.0)):
@@ -29,7 +29,7 @@ T = np.linspace(0, 100, 1001)
 
 
 def run(targets):
-    return ENGINES["dominance"](T, targets)[:, 0]
+    return get_engine("dominance").trajectory(T, targets, None).params[:, 0]
 
 
 def at(values, t):
@@ -81,7 +81,7 @@ def test_interpolate_passes_through_every_target_and_dominance_does_not(spoken):
     targets = make_targets(spoken, v, model)
     exact = interpolate(targets.times, targets)
     assert np.allclose(exact, targets.params, atol=1e-9)
-    blended = ENGINES["dominance"](targets.times, targets)
+    blended = get_engine("dominance").trajectory(targets.times, targets, None).params
     assert np.abs(blended - targets.params).max() > 5.0
 
 
@@ -102,8 +102,9 @@ def test_engines_stay_within_the_targets(rows):
                       alpha=col(alphas), theta_back=col(np.full(len(times), 400.0)),
                       theta_fwd=col(np.full(len(times), 300.0)), c=col(cs), start=0.0, end=times[-1] + 0.1)
     t = np.linspace(0, times[-1] + 0.1, 200)
-    for name, engine in ENGINES.items():
-        out = engine(t, targets)[:, 0]
+    # Blends of the targets (the spline engine may overshoot them by design).
+    for name in ("dominance", "interpolate"):
+        out = get_engine(name).trajectory(t, targets, None).params[:, 0]
         assert np.all(np.isfinite(out)), name
         assert values.min() - 1e-9 <= out.min() and out.max() <= values.max() + 1e-9, name
     weights = dominance_weights(t, targets)
@@ -179,9 +180,9 @@ def test_tracks_at_any_fps(spoken):
         assert np.allclose(track.times, np.arange(len(track)) / fps)
         assert track.times[-1] < spoken.bounds[-1] <= track.times[-1] + 1 / fps + 1e-9
         assert track.geometry().shape == (len(track), len(v.names), 2)
-    with pytest.raises(InputError, match="fps=0 must be a positive number"):
+    with pytest.raises(InputError, match="fps=0 must be a number from 1 to 1000"):
         frame_times(0.0, 1.0, 0)
-    with pytest.raises(InputError, match="must be a positive number"):
+    with pytest.raises(InputError, match="must be a number from 1 to 1000"):
         animate(spoken, v, fps=-5)
 
 
@@ -210,5 +211,5 @@ def test_phones_needing_visemes_the_set_lacks(tmp_path):
 
 def test_unknown_engine(spoken):
     v = load_visemes()
-    with pytest.raises(InputError, match="unknown engine 'spline'; known: dominance, interpolate"):
+    with pytest.raises(InputError, match="unknown engine 'spline'; known: .*dominance.*interpolate"):
         synthesize_track(make_targets(spoken, v, shape_model(v)), shape_model(v), engine="spline")

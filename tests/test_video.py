@@ -156,11 +156,11 @@ def test_any_fps_and_size(tmp_path):
 
 
 @pytest.mark.parametrize(("output", "options", "message"), [
-    ("x.avi", {}, "no sink for .avi"),
+    ("x.avi", {}, "no image output has the suffix .avi"),
     ("missing/x.mp4", {}, "does not exist"),
     ("x.mp4", {"size": 0}, "size"),
     ("x.mp4", {"fps": 0}, "fps=0"),
-    ("x_%03d.gif", {}, "frames' suffix"),
+    ("x_%03d.gif", {}, "the suffix must be one of"),
 ])
 def test_bad_outputs(tmp_path, output, options, message):
     with pytest.raises(InputError, match=message):
@@ -214,7 +214,7 @@ def test_cli_commands(tmp_path):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["say", "hello", "-o", "{tmp}/x.avi"], "no sink for .avi"),
+    (["say", "hello", "-o", "{tmp}/x.avi"], "no image output has the suffix .avi"),
     (["say", "hello", "-o", "{tmp}/nope/x.mp4"], "does not exist"),
     (["say", "hello", "-o", "{tmp}/x.mp4", "--size", "-3"], "size"),
     (["say", "hello", "-o", "{tmp}/x.mp4", "--fps", "0"], "--fps"),

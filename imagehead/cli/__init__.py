@@ -6,6 +6,7 @@ stderr and exit status 2, never a traceback.
 """
 
 import logging
+import signal
 import sys
 
 import click
@@ -23,6 +24,14 @@ from .video import render_command, say_command, sync_command
 __all__ = ["main"]
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every output in progress is removed as on Ctrl-C."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 class _Main(click.Group):
     """The command group, reporting every error as one line on stderr.
 
@@ -33,29 +42,49 @@ class _Main(click.Group):
 
     def main(self, args=None, prog_name=None, **kwargs):
         kwargs.pop("standalone_mode", None)
+        previous = signal.signal(signal.SIGTERM, _terminate)
         try:
             status = super().main(args, prog_name, standalone_mode=False, **kwargs)
-        except click.exceptions.Abort:
-            click.echo("imagehead: aborted", err=True)
-            sys.exit(1)
+        except (click.exceptions.Abort, KeyboardInterrupt):
+            click.echo("imagehead: interrupted", err=True)
+            sys.exit(130)  # 128 + SIGINT, the shell's convention
+        except Terminated:
+            click.echo("imagehead: terminated", err=True)
+            sys.exit(143)  # 128 + SIGTERM
         except click.ClickException as exc:
             where = f"imagehead {exc.ctx.info_name}" if getattr(exc, "ctx", None) and exc.ctx.parent else "imagehead"
+            given = sys.argv[1:] if args is None else list(args)
+            if "--machine-readable" in given and not getattr(exc, "reported", False):
+                # Rhubarb-style callers read events, not text: an option click
+                # refused before the command ran is a failure event too.
+                from .cues_cmd import emit
+
+                emit("failure", reason=exc.format_message().splitlines()[0])
             click.echo(f"{where}: error: {exc.format_message()}", err=True)
             sys.exit(exc.exit_code)
         except ImageheadError as exc:
             click.echo(f"imagehead: error: {str(exc).splitlines()[0]}", err=True)
             sys.exit(2)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
         sys.exit(status if isinstance(status, int) else 0)
 
 
 @click.group(cls=_Main, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="imagehead")
-@click.option("-v", "--verbose", count=True, help="More log messages on stderr (repeatable).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr.")
-def main(verbose, quiet):
+@click.option("-v", "--verbose", count=True, help="Log the stages on stderr (-vv: more).")
+@click.option("-q", "--quiet", is_flag=True, help="Nothing on stderr but errors.")
+@click.pass_context
+def main(ctx, verbose, quiet):
     """Talking faces from viseme images and speech."""
+    ctx.obj = {"quiet": quiet}
     level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
-    logging.basicConfig(level=level, format="imagehead: %(message)s")
+    logger = logging.getLogger("imagehead")
+    logger.setLevel(level)
+    if not logger.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("imagehead: %(message)s"))
+        logger.addHandler(handler)
 
 
 for command in (say_command, sync_command, render_command, phones, cues, label, inspect, plot, fit):

@@ -1,18 +1,27 @@
-"""Options and error handling shared by the commands."""
+"""Options and error handling shared by the commands: each option is defined once, here.
+
+Commands list the options they take as decorators (rasterio's ``rio``
+style). Engine options come from the engine registry, so a registered
+engine's options are flags of every command that takes ``--engine``.
+"""
 
 import functools
+import sys
 from pathlib import Path
 
 import click
 
 from ..errors import ImageheadError
 from ..speech import (
+    ALPHABETS,
     TTS_ENGINES,
     is_timing_path,
     utterance_from_audio,
     utterance_from_text,
     utterance_from_timings,
 )
+from ..trajectory import ENGINES, MAX_FPS, MIN_FPS, get_engine
+from ..warp import KERNELS
 
 
 def reports_errors(command):
@@ -28,56 +37,151 @@ def reports_errors(command):
     return wrapper
 
 
-def speech_options(command):
-    """Options that choose and configure the speech front end."""
-    options = [
-        click.argument("source", required=False, metavar="(TEXT | TIMINGS)"),
-        click.option("--audio", type=click.Path(dir_okay=False), metavar="AUDIO",
-                     help="Recorded speech: aligned to --text, or attached to TIMINGS."),
-        click.option("--text", metavar="TEXT", help="Transcript of --audio."),
+def _apply(command, options):
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def tts_options(command):
+    """``--tts``, ``--voice``, ``--rate``: the text-to-speech front end."""
+    return _apply(command, [
         click.option("--tts", type=click.Choice(TTS_ENGINES), default="espeak", show_default=True,
                      help="Text-to-speech engine for TEXT."),
         click.option("--voice", metavar="VOICE",
                      help="TTS voice or language (espeak: en-us, en, de, fr...; festival: kal_diphone...)."),
         click.option("--rate", type=click.IntRange(80, 450), default=175, show_default=True,
                      help="espeak speaking rate, words per minute."),
+    ])
+
+
+def timing_options(command):
+    """``--tier`` and ``--alphabet``: how to read a timing file."""
+    return _apply(command, [
         click.option("--tier", metavar="NAME", help="TextGrid tier holding the phones."),
-        click.option("--alphabet", type=click.Choice(["arpabet", "mrpa", "ipa"]), default="arpabet",
-                     show_default=True, help="Alphabet of the labels in TIMINGS."),
-    ]
-    for option in reversed(options):
-        command = option(command)
-    return command
+        click.option("--alphabet", type=click.Choice(ALPHABETS), default="arpabet", show_default=True,
+                     help="Alphabet of the labels in TIMINGS."),
+    ])
+
+
+force_option = click.option("--force", is_flag=True,
+                            help="With --audio: render even if --text covers less than half of the speech.")
+
+
+def speech_options(command):
+    """TEXT | --audio with --text | TIMINGS, and the options of each front end."""
+    command = _apply(command, [
+        click.argument("source", required=False, metavar="(TEXT | TIMINGS)"),
+        click.option("--audio", type=click.Path(dir_okay=False), metavar="AUDIO",
+                     help="Recorded speech: aligned to --text, or attached to TIMINGS."),
+        click.option("--text", metavar="TEXT", help="Transcript of --audio."),
+    ])
+    return tts_options(timing_options(command))
+
+
+visemes_option = click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
+                              help="Viseme set directory (default: the bundled sample face).")
+kernel_option = click.option("--kernel", type=click.Choice(tuple(KERNELS)), default=None,
+                             help="RBF kernel of the 2D warps (default: tps).")
+
+
+def fps_option(default=25.0):
+    """``--fps``, with the one range every engine samples at."""
+    return click.option("--fps", type=click.FloatRange(MIN_FPS, MAX_FPS), default=default, show_default=True,
+                        help=f"Frames per second ({MIN_FPS:g}-{MAX_FPS:g}).")
+
+
+class EngineChoice(click.ParamType):
+    """An engine name, checked against the registry when the command runs (so plug-in engines count)."""
+
+    name = "engine"
+
+    def get_metavar(self, param, ctx=None):  # noqa: D102 - click's interface
+        return "[" + "|".join(ENGINES) + "]"
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        if value in ENGINES:
+            return value
+        self.fail(f"unknown engine {value!r}; known: {', '.join(ENGINES)}", param, ctx)
+
+
+def _engine_flags():
+    """One flag per registered engine option (once per name), from the registry."""
+    flags, seen = [], set()
+    for engine in ENGINES.values():
+        for option in engine.options:
+            if not option.cli or option.name in seen:
+                continue
+            seen.add(option.name)
+            flag = "--" + option.name.replace("_", "-")
+            owner = f"{engine.name.capitalize()} engine: {option.help}"
+            if option.type is bool:
+                flags.append(click.option(f"{flag}/--no-{option.name.replace('_', '-')}", option.name,
+                                          default=option.default, show_default=True, help=owner))
+            else:
+                kind = click.FloatRange(option.low, option.high) if option.type is float else click.IntRange(
+                    option.low, option.high)
+                flags.append(click.option(flag, option.name, type=kind, default=option.default, show_default=True,
+                                          help=owner))
+    return flags
+
+
+ENGINE_FLAGS = tuple(o.name for e in ENGINES.values() for o in e.options if o.cli)
 
 
 def engine_options(command):
-    """Options that choose the face and the trajectory engine."""
-    from ..trajectory import ENGINE_NAMES
-
-    options = [
-        click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
-                     help="Viseme set directory (default: the bundled sample face)."),
-        click.option("--engine", type=click.Choice(ENGINE_NAMES), default="dominance", show_default=True,
+    """``--engine``, ``--variance``, the registered engines' flags and ``-E NAME=VALUE`` for any other."""
+    return _apply(command, [
+        visemes_option,
+        click.option("--engine", type=EngineChoice(), default="dominance", show_default=True,
                      help="Trajectory engine."),
-        click.option("--articulation", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
-                     help="Constrained engine: 0 hypo- to 1 hyper-articulated (sets the acceleration bound)."),
-        click.option("--relax", is_flag=True,
-                     help="Constrained engine: raise the acceleration bound where the ranges cannot be met."),
-        click.option("--fps", type=float, default=25.0, show_default=True, help="Frames per second."),
-        click.option("--variance", type=float, default=0.99, show_default=True,
+        *_engine_flags(),
+        click.option("-E", "--engine-option", "engine_pairs", multiple=True, metavar="NAME=VALUE",
+                     help="An option of the chosen engine (repeatable), for engines without a flag of their own."),
+        click.option("--variance", type=click.FloatRange(0.5, 1.0), default=0.99, show_default=True,
                      help="Share of shape variance the PCA model keeps."),
-    ]
-    for option in reversed(options):
-        command = option(command)
-    return command
+    ])
 
 
-def check_fps(fps):
-    if not (fps > 0 and fps <= 1000):
-        raise click.BadParameter(f"{fps:g} must be in (0, 1000]", param_hint="--fps")
+def pop_engine_options(kwargs):
+    """Take the engine flags out of a command's keyword arguments; return the options of the chosen engine.
+
+    Only flags the user gave count, and a flag of another engine is an
+    error (``--articulation`` with ``--engine dominance`` does nothing, so
+    it is refused rather than silently dropped).
+    """
+    ctx = click.get_current_context()
+    engine = get_engine(kwargs["engine"])
+    takes = {option.name: option for option in engine.options}
+    options = {}
+    for name in ENGINE_FLAGS:
+        value = kwargs.pop(name, None)
+        if ctx.get_parameter_source(name) in (click.core.ParameterSource.DEFAULT, None):
+            continue
+        if name not in takes:
+            raise click.UsageError(f"--{name.replace('_', '-')} is not an option of the {engine.name} engine "
+                                   f"(its options: {', '.join(takes) or 'none'})")
+        options[name] = value
+    for pair in kwargs.pop("engine_pairs", ()):
+        name, sep, text = pair.partition("=")
+        if not sep or name not in takes:
+            raise click.UsageError(f"-E {pair!r}: give NAME=VALUE with NAME one of the {engine.name} engine's "
+                                   f"options ({', '.join(takes) or 'none'})")
+        option = takes[name]
+        if option.type is bool:
+            value = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}.get(text.lower())
+        else:
+            try:
+                value = option.type(text)
+            except ValueError:
+                value = None
+        if value is None:
+            raise click.UsageError(f"-E {pair!r}: {text!r} is not a {option.type.__name__}")
+        options[name] = value
+    return options
 
 
-def load_utterance(source, audio, text, tts, voice, rate, tier, alphabet):
+def load_utterance(source, audio, text, tts, voice, rate, tier, alphabet, force=False):
     """Run the front end the arguments ask for: TEXT, --audio/--text or TIMINGS."""
     if source is not None and is_timing_path(source):
         if text is not None:
@@ -91,9 +195,39 @@ def load_utterance(source, audio, text, tts, voice, rate, tier, alphabet):
                                    "(the transcript goes in --text)")
         if text is None:
             raise click.UsageError("--audio needs its transcript in --text")
-        return utterance_from_audio(audio, text)
+        return utterance_from_audio(audio, text, force=force)
     if text is not None:
         raise click.UsageError("--text is the transcript of --audio; to synthesize, give TEXT as the argument")
     if source is None:
         raise click.UsageError("give TEXT to speak, --audio with --text, or a timing file")
     return utterance_from_text(source, tts=tts, voice=voice, rate=rate)
+
+
+def quiet():
+    """Whether ``imagehead -q`` asked for nothing but errors."""
+    ctx = click.get_current_context(silent=True)
+    return bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
+
+
+def report(message):
+    """Print one line of what a command did on stderr, unless -q."""
+    if not quiet():
+        click.echo(message, err=True)
+
+
+def progress_bar(label="rendering"):
+    """Return a ``progress(done, total)`` callable drawing a bar on a terminal, or None (no tty, or -q)."""
+    if quiet() or not sys.stderr.isatty():
+        return None
+    bar = None
+
+    def progress(done, total):
+        nonlocal bar
+        if bar is None:
+            bar = click.progressbar(length=total, label=label, file=sys.stderr)
+            bar.__enter__()
+        bar.update(done - bar.pos)
+        if done >= total:
+            bar.__exit__(None, None, None)
+
+    return progress

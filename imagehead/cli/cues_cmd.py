@@ -6,10 +6,16 @@ import sys
 import click
 
 from .. import cues as cue_module
-from ..animate import animate
 from ..errors import ImageheadError
-from ..visemes import load_visemes
-from ._common import load_utterance, speech_options
+from ._common import (
+    engine_options,
+    force_option,
+    fps_option,
+    load_utterance,
+    pop_engine_options,
+    report,
+    speech_options,
+)
 
 
 def emit(kind, **fields):
@@ -20,24 +26,22 @@ def emit(kind, **fields):
 
 @click.command("cues")
 @speech_options
+@force_option
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Cue file: .tsv, .json, .xml (Rhubarb), .dat (Moho/OpenToonz), .csv.")
 @click.option("--format", "format_", type=click.Choice(sorted(cue_module.CUE_FORMATS)),
               help="Output format (default: from the suffix). 'weights': per-frame shape weights as CSV.")
 @click.option("--shapes", type=click.Choice(cue_module.SHAPE_SETS), default="rhubarb", show_default=True,
               help="Mouth-shape set.")
-@click.option("--fps", type=float, default=24.0, show_default=True, help="Frames per second (1-1000).")
-@click.option("--min-hold", type=float, default=0.08, show_default=True,
+@fps_option(24.0)
+@click.option("--min-hold", type=click.FloatRange(0.0, cue_module.MAX_HOLD_S), default=0.08, show_default=True,
               help="Shortest cue in seconds (closures on p/b/m excepted).")
-@click.option("--engine", type=click.Choice(["dominance", "interpolate", "constrained"]), default="dominance",
-              show_default=True, help="Trajectory engine.")
-@click.option("--visemes", "visemes_dir", type=click.Path(file_okay=False), metavar="DIR",
-              help="Viseme set whose shapes drive the trajectory (default: the sample face).")
+@engine_options
 @click.option("--machine-readable", is_flag=True,
               help="Report start, progress, success or failure as JSON lines on stderr.")
-def cues(source, audio, text, tts, voice, rate, tier, alphabet, output, format_, shapes, fps, min_hold, engine,
-         visemes_dir, machine_readable):
-    r"""Mouth cues from TEXT, --audio with --text, or TIMINGS, for 2D animation tools.
+def cues(source, audio, text, tts, voice, rate, tier, alphabet, force, output, format_, shapes, fps, min_hold,
+         machine_readable, **kwargs):
+    """Mouth cues from TEXT, --audio with --text, or TIMINGS, for 2D animation tools.
 
     \b
     Examples:
@@ -49,30 +53,23 @@ def cues(source, audio, text, tts, voice, rate, tier, alphabet, output, format_,
     try:
         if machine_readable:
             emit("start", file=audio or source or "", log={"level": "Info", "message": "Generating cues"})
-        if not 1 <= fps <= 1000:
-            raise click.BadParameter(f"{fps:g} must be from 1 to 1000", param_hint="--fps")
-        fmt = cue_module.cue_format_for(output, format_)
-        visemes = load_visemes(visemes_dir)
-        utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet)
+        options = pop_engine_options(kwargs)
+        cue_module.cue_format_for(output, format_)  # a bad output fails before the front end runs
+        utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet, force=force)
         if machine_readable:
             emit("progress", value=0.5, log={"level": "Info", "message": f"{len(utterance)} phones"})
-        track = animate(utterance, visemes, engine=engine, fps=fps)
-        made = cue_module.make_cues(track, utterance, visemes, shapes=shapes, min_hold=min_hold)
-        weights = None
-        if fmt == "weights":
-            names, values = cue_module.shape_weights(track, shapes)
-            weights = (names, (track.times, values))
-        text_out = cue_module.format_cues(made, fmt, fps=fps, duration=utterance.duration, sound_file=audio or "",
-                                          rest=cue_module.rest_shape(shapes), weights=weights)
-        cue_module.write_cues(output, text_out)
+        made = cue_module.cue_file(utterance, output, visemes=kwargs["visemes_dir"], shapes=shapes, format=format_,
+                                   fps=fps, min_hold=min_hold, engine=kwargs["engine"], variance=kwargs["variance"],
+                                   sound_file=audio or "", inputs=[audio, source], **options)
     except (ImageheadError, click.ClickException) as exc:
         if machine_readable:
             message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
             emit("failure", reason=message.splitlines()[0])
-        if isinstance(exc, click.ClickException):
-            raise
-        raise click.UsageError(str(exc).splitlines()[0], click.get_current_context()) from None
+        error = exc if isinstance(exc, click.ClickException) else click.UsageError(
+            str(exc).splitlines()[0], click.get_current_context())
+        error.reported = machine_readable  # the failure event is out already
+        raise error from None
     if machine_readable:
         emit("success", log={"level": "Info", "message": f"{len(made)} cues -> {output}"})
     else:
-        click.echo(f"{len(made)} cues ({shapes}, {fmt}) -> {output}", err=True)
+        report(f"{len(made)} cues ({shapes}, {cue_module.cue_format_for(output, format_)}) -> {output}")

@@ -5,8 +5,9 @@ from pathlib import Path
 import click
 
 from ..animate import shape_model
+from ..render import check_output_dir
 from ..visemes import load_visemes
-from ._common import reports_errors
+from ._common import quiet, report, reports_errors
 
 
 @click.command("inspect")
@@ -24,11 +25,13 @@ def inspect(directory, output, variance, modes):
 
     if Path(output).suffix.lower() != ".png":
         raise click.UsageError(f"-o {output!r}: the picture is a .png")
+    check_output_dir(output)
     visemes = load_visemes(directory)
     model = shape_model(visemes, variance=variance)
     plot_modes(model, visemes, output, n_modes=modes)
     cumulative = 0.0
     for i, share in enumerate(model.explained_variance_ratio, start=1):
         cumulative += share
-        click.echo(f"component {i}: {100 * share:6.2f}%  (cumulative {100 * cumulative:6.2f}%)")
-    click.echo(f"{model.n_components} components for {100 * variance:g}% of the variance -> {output}", err=True)
+        if not quiet():
+            click.echo(f"component {i}: {100 * share:6.2f}%  (cumulative {100 * cumulative:6.2f}%)")
+    report(f"{model.n_components} components for {100 * variance:g}% of the variance -> {output}")

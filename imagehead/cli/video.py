@@ -1,104 +1,108 @@
 """``imagehead say``, ``sync`` and ``render``: speech in, a talking face out."""
 
-import sys
 import warnings
 
 import click
 
 from ..pipeline import render_timings, say, sync
 from ..render import FoldWarning
-from ._common import check_fps, engine_options, reports_errors
+from ._common import (
+    engine_options,
+    force_option,
+    fps_option,
+    kernel_option,
+    pop_engine_options,
+    progress_bar,
+    quiet,
+    report,
+    reports_errors,
+    timing_options,
+    tts_options,
+)
 
 OUTPUT_HELP = ("Output: .mp4/.mov (H.264 + AAC), .webm (VP9 + Opus), a directory or name_%05d.png/.exr "
-               "(frames), .json/.csv (the track).")
+               "(frames), .json/.csv (the track), .tsv/.xml/.dat (mouth cues); with --mesh also .glb and "
+               "name_%05d.obj/.ply.")
 
 
 def output_options(command):
     """Options shared by the three rendering commands."""
-    options = [
+    for option in reversed([
         click.option("-o", "--output", required=True, type=click.Path(), help=OUTPUT_HELP),
         click.option("--size", metavar="W[xH]", help="Output size, aspect kept (default: the images' size)."),
-        click.option("--kernel", type=click.Choice(["tps", "inverse_multiquadric", "multiquadric", "gaussian"]),
-                     default="tps", show_default=True, help="RBF kernel of the warps."),
+        kernel_option,
         click.option("--mesh", metavar="FILE.glb",
-                     help="3D mode: a GLB head with one morph target per viseme ('sample': the bundled head). "
-                          "Adds outputs .glb (morph-weight animation) and name_%05d.obj/.ply."),
-    ]
-    for option in reversed(options):
+                     help="3D mode: a GLB head with one morph target per viseme ('sample': the bundled head)."),
+        fps_option(25.0),
+    ]):
         command = option(command)
     return engine_options(command)
 
 
-def _run(function, *args, fps, **kwargs):
-    check_fps(fps)
-    bar = None
-    if sys.stderr.isatty():
-        def progress(done, total):
-            nonlocal bar
-            if bar is None:
-                bar = click.progressbar(length=total, label="rendering", file=sys.stderr)
-                bar.__enter__()
-            bar.update(1)
-        kwargs["progress"] = progress
+def _run(function, *args, **kwargs):
+    """Call a pipeline function with the command's options; report its warnings, notes and summary."""
+    options = pop_engine_options(kwargs)
+    kwargs["visemes"] = kwargs.pop("visemes_dir")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FoldWarning)
-        try:
-            summary = function(*args, fps=fps, **kwargs)
-        finally:
-            if bar is not None:
-                bar.__exit__(None, None, None)
+        summary = function(*args, progress=progress_bar(), **kwargs, **options)
+    if quiet():
+        return summary
     for warning in caught:
         click.echo(f"imagehead: warning: {warning.message}", err=True)
-    click.echo(str(summary), err=True)
+    for note in summary.notes:
+        click.echo(f"imagehead: note: {note}", err=True)
+    report(str(summary))
     return summary
-
-
-def _render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh=None):
-    options = dict(visemes=visemes_dir, engine=engine, fps=fps, variance=variance, size=size, kernel=kernel)
-    if mesh is not None:
-        options = dict(mesh=mesh, engine=engine, fps=fps, variance=variance, size=size)
-    if engine == "constrained":
-        options.update(articulation=articulation, relax=relax)
-    return options
 
 
 @click.command("say")
 @click.argument("text")
 @output_options
-@click.option("--tts", type=click.Choice(["espeak", "festival"]), default="espeak", show_default=True,
-              help="Text-to-speech engine.")
-@click.option("--voice", metavar="VOICE", help="TTS voice or language.")
-@click.option("--rate", type=click.IntRange(80, 450), default=175, show_default=True,
-              help="espeak speaking rate, words per minute.")
+@tts_options
 @reports_errors
-def say_command(text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, mesh, tts,
-                voice, rate):
-    """Speak TEXT and render the talking face with the speech in it."""
-    _run(say, text, output, tts=tts, voice=voice, rate=rate,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
+def say_command(text, **kwargs):
+    """Speak TEXT and render the talking face with the speech in it.
+
+    \b
+    Examples:
+      imagehead say "hello world" -o hello.mp4
+      imagehead say "hello world" -o frames/ --size 256
+      imagehead say "bob bought a map" --engine constrained --articulation 0.3 -o bob.mp4
+      imagehead say "bob bought a map" --mesh sample -o bob.glb
+    """
+    _run(say, text, kwargs.pop("output"), **kwargs)
 
 
 @click.command("sync")
 @click.argument("audio", type=click.Path(dir_okay=False))
 @click.option("--text", required=True, help="Transcript of AUDIO.")
+@force_option
 @output_options
 @reports_errors
-def sync_command(audio, text, visemes_dir, engine, articulation, relax, fps, variance, output, size, kernel, mesh):
-    """Align recorded speech AUDIO to --text and render the talking face with it."""
-    _run(sync, audio, text, output,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
+def sync_command(audio, text, **kwargs):
+    """Align recorded speech AUDIO to --text and render the talking face with it.
+
+    \b
+    Examples:
+      imagehead sync take1.wav --text "hello world" -o take1.mp4
+      imagehead sync take1.wav --text "hello world" -o take1.json
+    """
+    _run(sync, audio, text, kwargs.pop("output"), **kwargs)
 
 
 @click.command("render")
 @click.argument("timings", type=click.Path(dir_okay=False))
 @click.option("--audio", type=click.Path(dir_okay=False), help="The recording the timings describe.")
-@click.option("--tier", metavar="NAME", help="TextGrid tier holding the phones.")
-@click.option("--alphabet", type=click.Choice(["arpabet", "mrpa", "ipa"]), default="arpabet", show_default=True,
-              help="Alphabet of the labels in TIMINGS.")
+@timing_options
 @output_options
 @reports_errors
-def render_command(timings, audio, tier, alphabet, visemes_dir, engine, articulation, relax, fps, variance, output,
-                   size, kernel, mesh):
-    """Render phone TIMINGS (.segs .lab .TextGrid .csv .json), with --audio muxed in when given."""
-    _run(render_timings, timings, output, audio=audio, tier=tier, alphabet=alphabet,
-         **_render_options(visemes_dir, engine, articulation, relax, fps, variance, size, kernel, mesh))
+def render_command(timings, **kwargs):
+    """Render phone TIMINGS (.segs .lab .TextGrid .csv .json), with --audio muxed in when given.
+
+    \b
+    Examples:
+      imagehead render take1.TextGrid --audio take1.wav -o take1.mp4
+      imagehead render take1.lab -o take1.webm --fps 30
+    """
+    _run(render_timings, timings, kwargs.pop("output"), **kwargs)

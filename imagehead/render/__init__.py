@@ -1,16 +1,24 @@
-"""Rendering: frames from a Track, and the sinks they stream into."""
+"""Rendering: frames from a Track, and the registry of sinks they stream into."""
 
-from .frames import FoldWarning, FrameRenderer, output_size
+from .frames import MAX_SIZE, FoldWarning, FrameRenderer, output_size
 from .sinks import (
     FRAME_SUFFIXES,
-    TRACK_SUFFIXES,
+    SINKS,
     VIDEO_SUFFIXES,
     FrameSequenceSink,
+    RenderJob,
+    SinkType,
     VideoSink,
+    check_not_input,
+    check_output,
     check_output_dir,
     output_kind,
-    write_track,
+    register_sink,
+    sink_type_for,
 )
+from .trackfile import TRACK_SUFFIXES, TrackSink, read_trajectory, write_track
 
-__all__ = ["FRAME_SUFFIXES", "TRACK_SUFFIXES", "VIDEO_SUFFIXES", "FoldWarning", "FrameRenderer",
-           "FrameSequenceSink", "VideoSink", "check_output_dir", "output_kind", "output_size", "write_track"]
+__all__ = ["FRAME_SUFFIXES", "MAX_SIZE", "SINKS", "TRACK_SUFFIXES", "VIDEO_SUFFIXES", "FoldWarning", "FrameRenderer",
+           "FrameSequenceSink", "RenderJob", "SinkType", "TrackSink", "VideoSink", "check_not_input", "check_output",
+           "check_output_dir", "output_kind", "output_size", "read_trajectory", "register_sink", "sink_type_for",
+           "write_track"]

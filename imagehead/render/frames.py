@@ -28,9 +28,11 @@ import numpy as np
 from ..errors import InputError
 from ..warp import DEFAULT_STEP, FastField, RBFWarp, Window, jacobian_min
 
-__all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size"]
+__all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size", "MAX_SIZE"]
 
 _INVISIBLE = 0.5 / 255
+MAX_SIZE = 8192
+"""Largest output side in pixels (8K): a frame of it is 200 MB as RGB, a warp field 512 MB."""
 
 
 def blend_weight(params, first, second):
@@ -70,7 +72,8 @@ def output_size(size, width, height, *, even=False):
     Raises
     ------
     InputError
-        If a side is not a positive integer.
+        If a side is not a positive integer, or the result is larger than
+        :data:`MAX_SIZE` on a side.
     """
     if size is None:
         w, h = width, height
@@ -89,6 +92,8 @@ def output_size(size, width, height, *, even=False):
         w, h = max(1, round(width * scale)), max(1, round(height * scale))
     if even:
         w, h = max(2, w + (w % 2)), max(2, h + (h % 2))
+    if max(w, h) > MAX_SIZE:
+        raise InputError(f"size {size!r} gives {w}x{h} pixels; the largest side imagehead renders is {MAX_SIZE}")
     return int(w), int(h)
 
 
@@ -121,6 +126,7 @@ class FrameRenderer:
         self._moving = ~visemes.fixed
         self._lips = lips if lips.any() else self._moving
         self.labels = visemes.labels
+        self.landmark_names, self.viseme_labels = visemes.names, visemes.labels
         self.model = model
         # Landmarks are in pixel-edge coordinates (0 = the left edge of the
         # first pixel); cv2.remap addresses pixel centres.

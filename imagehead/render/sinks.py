@@ -1,69 +1,240 @@
-"""Where frames and data go: video with sound, image sequences, track files.
+"""Where frames and data go: a registry of sinks by output suffix, and the sinks themselves.
 
-Frames stream through a sink one at a time; nothing holds a whole video.
-Every sink writes under a temporary name in the destination's directory and
-renames at the end, so a failure or Ctrl-C leaves nothing behind.
+Each sink type registers the suffixes it writes and what it consumes from a
+render: pixel frames (video, image sequences), per-frame meshes, or the track
+itself (track and cue files, GLB animation). :func:`sink_type_for` looks the
+output up and never branches on its suffix elsewhere. Frames stream through
+a sink one at a time; nothing holds a whole video. Every sink writes under a
+temporary name in the destination's directory and renames at the end, so a
+failure, Ctrl-C or SIGTERM leaves nothing behind.
 """
 
 import contextlib
-import csv
-import io
-import json
 import os
 import re
-import shutil
-import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_path, write_text_atomic
+from .._io import atomic_path, temporary_directory
 from ..errors import InputError
 
-__all__ = ["VIDEO_SUFFIXES", "FRAME_SUFFIXES", "TRACK_SUFFIXES", "output_kind", "VideoSink", "FrameSequenceSink",
-           "write_track", "check_output_dir"]
+__all__ = ["VIDEO_SUFFIXES", "FRAME_SUFFIXES", "SinkType", "SINKS", "register_sink", "sink_type_for", "output_kind",
+           "check_output", "check_output_dir", "check_not_input", "VideoSink", "FrameSequenceSink", "RenderJob"]
 
 VIDEO_SUFFIXES = {".mp4": ("libx264", "aac"), ".mov": ("libx264", "aac"), ".webm": ("libvpx-vp9", "libopus")}
 FRAME_SUFFIXES = (".png", ".exr", ".tif", ".tiff", ".jpg")
-TRACK_SUFFIXES = (".json", ".csv")
 _PATTERN = re.compile(r"%0?\d*d")
+_SYSTEM_TREES = ("/proc", "/sys", "/dev")
 
 
-def output_kind(path):
-    """Return 'video', 'frames' or 'track' for an output path, from its suffix.
+@dataclass(frozen=True)
+class RenderJob:
+    """Everything a sink may draw on: the track, the utterance, the face and the renderer.
+
+    Attributes
+    ----------
+    track : Track
+    utterance : Utterance
+    face : VisemeSet or MeshVisemes
+    renderer : object
+        Has ``width``, ``height``, ``frames(track)`` (pixel frames) and,
+        for meshes, ``vertices(track)``; ``landmark_names`` and
+        ``viseme_labels`` for data sinks.
+    """
+
+    track: object
+    utterance: object
+    face: object
+    renderer: object
+
+
+@dataclass(frozen=True)
+class SinkType:
+    """A kind of output, registered by suffix.
+
+    Attributes
+    ----------
+    kind : str
+        'video', 'frames', 'track', 'cues', 'glb', 'meshes', ...
+    suffixes : tuple of str
+        Lower-case suffixes with the dot.
+    factory : callable
+        ``factory(path, job) -> sink``: a context manager with ``write(item)``.
+    consumes : {'pixels', 'vertices', 'track'}
+        What the render loop feeds it: pixel frames, per-frame meshes, or
+        the track once.
+    sequence : bool
+        Numbered files (``name_%05d.png``, or a directory).
+    modes : tuple of str
+        'image' (2D viseme sets), 'mesh' (3D heads).
+    side_files : callable, optional
+        ``side_files(path) -> [paths]`` the sink also writes (a GLB's .wav).
+    """
+
+    kind: str
+    suffixes: tuple
+    factory: object
+    consumes: str
+    sequence: bool = False
+    modes: tuple = ("image", "mesh")
+    side_files: object = None
+
+    def outputs(self, path):
+        """Return every file or folder this sink writes for `path`."""
+        return [Path(path), *(self.side_files(path) if self.side_files else [])]
+
+
+SINKS = []
+"""Registered :class:`SinkType` objects, searched in order."""
+
+
+def register_sink(sink_type):
+    """Register a :class:`SinkType` (replacing one of the same kind and mode that claims the same suffixes)."""
+    SINKS[:] = [s for s in SINKS if not (s.kind == sink_type.kind and s.suffixes == sink_type.suffixes)]
+    SINKS.append(sink_type)
+    return sink_type
+
+
+def _is_sequence(text):
+    return text.endswith(("/", os.sep)) or Path(text).is_dir() or not Path(text).suffix
+
+
+def sink_type_for(path, mode="image"):
+    """Return the :class:`SinkType` that writes `path` in `mode` ('image' or 'mesh').
 
     A directory (existing, or a name without a suffix, which is created) or a
-    name with a printf pattern (``out_%05d.png``) is an image sequence.
+    name with one printf pattern (``out_%05d.png``) is a sequence of numbered
+    files; anything else goes by its suffix.
 
     Raises
     ------
     InputError
-        For a suffix no sink knows.
+        For a suffix no sink of that mode writes.
     """
     text = str(path)
+    if not text:
+        raise InputError("the output path is empty; give a file name such as out.mp4 or a directory")
     suffix = Path(text).suffix.lower()
-    if text.endswith(("/", os.sep)) or Path(text).is_dir() or not suffix:
-        return "frames"
+    usable = [s for s in SINKS if mode in s.modes]
+    if _is_sequence(text):
+        return next(s for s in usable if s.kind == "frames")
     if _PATTERN.search(Path(text).name):
-        if suffix not in FRAME_SUFFIXES:
-            raise InputError(f"image sequence {text!r}: the frames' suffix must be one of {', '.join(FRAME_SUFFIXES)}")
-        return "frames"
-    if suffix in VIDEO_SUFFIXES:
-        return "video"
-    if suffix in TRACK_SUFFIXES:
-        return "track"
-    known = [*VIDEO_SUFFIXES, *TRACK_SUFFIXES, "a directory", "name_%05d.png", "name_%05d.exr"]
-    raise InputError(f"cannot write {text!r}: no sink for {suffix or 'no suffix'}; use {', '.join(known)}")
+        for sink in usable:
+            if sink.sequence and suffix in sink.suffixes:
+                return sink
+        known = sorted({x for s in usable if s.sequence for x in s.suffixes})
+        raise InputError(f"numbered files {text!r}: the suffix must be one of {', '.join(known)}")
+    for sink in usable:
+        if not sink.sequence and suffix in sink.suffixes:
+            return sink
+    known = sorted({x for s in usable if not s.sequence for x in s.suffixes})
+    numbered = sorted({x for s in usable if s.sequence for x in s.suffixes})
+    raise InputError(f"cannot write {text!r}: no {mode} output has the suffix {suffix or '(none)'}; use "
+                     f"{', '.join(known)}, a directory, or name_%05d with {', '.join(numbered)}")
+
+
+def output_kind(path, mode="image"):
+    """Return the kind of output `path` is ('video', 'frames', 'track', ...); see :func:`sink_type_for`."""
+    return sink_type_for(path, mode).kind
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
 
 
 def check_output_dir(path):
-    """Raise InputError unless the output's directory exists and is writable."""
+    """Raise InputError unless the output's directory exists, is writable and is an ordinary place for files."""
     text = str(path).rstrip("/" + os.sep) or "."
     parent = Path(text).parent
+    real = os.path.realpath(parent)
+    if any(real == tree or real.startswith(tree + os.sep) for tree in _SYSTEM_TREES):
+        raise InputError(f"cannot write {str(path)!r}: {real!r} is a system folder, not a place for outputs")
     if not parent.is_dir():
         raise InputError(f"cannot write {str(path)!r}: the directory {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK):
         raise InputError(f"cannot write {str(path)!r}: the directory {str(parent)!r} is not writable")
+    try:
+        name_max = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    # The temporary name adds a prefix and a suffix to the final one.
+    longest = max((len(part.encode()) for part in Path(text).parts), default=0) + 40
+    if longest > name_max:
+        raise InputError(f"cannot write {str(path)!r}: a file name is longer than this file system allows "
+                         f"({name_max} bytes, less imagehead's 40 for its temporary name)")
+
+
+def check_output(path, mode="image", inputs=()):
+    """Check an output before any work: a sink writes it, its place is writable, and it replaces no input.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    mode : {'image', 'mesh'}
+    inputs : iterable of path
+        Files and folders the render reads (audio, timings, the viseme set,
+        the mesh). An output that is one of them, or would write over one,
+        is refused.
+
+    Returns
+    -------
+    SinkType
+
+    Raises
+    ------
+    InputError
+    """
+    sink = sink_type_for(path, mode)
+    text = str(path)
+    check_output_dir(text)
+    name = Path(text).name
+    patterns = _PATTERN.findall(name)
+    if sink.sequence and not _is_sequence(text):
+        if len(patterns) != 1:
+            raise InputError(f"numbered files {text!r}: give exactly one frame-number pattern such as %05d")
+        try:
+            name % 0
+        except (TypeError, ValueError):
+            raise InputError(f"numbered files {text!r}: the name holds a '%' that is not the frame number; "
+                             "write a literal % as %%") from None
+    if sink.sequence and _is_sequence(text) and Path(text.rstrip("/" + os.sep)).exists() and not Path(
+            text.rstrip("/" + os.sep)).is_dir():
+        raise InputError(f"cannot write frames into {text!r}: it is a file, not a directory")
+    check_not_input(sink.outputs(text), inputs)
+    if sink.sequence:
+        directory, _ = _sequence_parts(text)
+        for source in inputs:
+            if source is not None and Path(source).is_dir() and directory.exists() and _same_file(directory, source):
+                raise InputError(f"cannot write frames into the input folder {str(source)!r}; choose another")
+    return sink
+
+
+def check_not_input(outputs, inputs):
+    """Raise InputError if any of `outputs` is one of `inputs` (the same file, by any name).
+
+    Parameters
+    ----------
+    outputs, inputs : iterable of path
+        None entries and paths that do not exist are skipped.
+    """
+    for output in outputs:
+        for source in inputs:
+            if source is None or not Path(source).exists() or not Path(output).exists():
+                continue
+            if _same_file(output, source):
+                raise InputError(f"the output {str(output)!r} is the input {str(source)!r}; "
+                                 "choose another name (an output never replaces an input)")
+
+
+def _sequence_parts(text):
+    if not _PATTERN.search(Path(text).name) or _is_sequence(text):
+        return Path(text.rstrip("/" + os.sep) or "."), "frame_%05d.png"
+    return Path(text).parent, Path(text).name
 
 
 def _to_uint8(frame):
@@ -107,7 +278,7 @@ class VideoSink:
         if self.audio is not None:
             from ..speech.audio import write_audio
 
-            workdir = self._stack.enter_context(tempfile.TemporaryDirectory(prefix="imagehead-"))
+            workdir = self._stack.enter_context(temporary_directory())
             n_samples = int(round(self.n_frames / self.fps * self.sr))
             audio = np.asarray(self.audio, dtype=np.float32)[:n_samples]
             pad = [(0, n_samples - audio.shape[0])] + [(0, 0)] * (audio.ndim - 1)
@@ -155,22 +326,21 @@ class FrameSequenceSink:
     """Numbered image files: ``name_%05d.png`` (any printf pattern) or a directory of ``frame_%05d.png``.
 
     PNG/TIFF/JPEG frames are 8-bit (16-bit PNG/TIFF when the viseme images
-    are deeper); EXR frames are half float. The frames are written into a
-    temporary directory beside the destination and moved into place at the
-    end; frame k of the track is file number k.
+    are deeper); EXR frames are half float in [0, 1]. The frames are written
+    into a temporary directory beside the destination and moved into place
+    at the end; frame k of the track is file number k. Files of the same
+    pattern numbered beyond the last frame (the tail of a longer earlier
+    render) are removed, so the folder holds exactly this render.
     """
 
     def __init__(self, path):
-        text = str(path)
-        if not _PATTERN.search(Path(text).name):
-            self.directory, self.pattern = Path(text.rstrip("/" + os.sep) or "."), "frame_%05d.png"
-        else:
-            self.directory, self.pattern = Path(text).parent, Path(text).name
+        self.directory, self.pattern = _sequence_parts(str(path))
         self.written = 0
 
     def __enter__(self):
         parent = self.directory.parent if not self.directory.exists() else self.directory
-        self._tmp = Path(tempfile.mkdtemp(prefix=".imagehead-frames-", dir=parent))
+        self._stack = contextlib.ExitStack()
+        self._tmp = self._stack.enter_context(temporary_directory(parent))
         return self
 
     def next_path(self):
@@ -183,11 +353,16 @@ class FrameSequenceSink:
         return path
 
     def write(self, frame):
-        """Write the next frame."""
+        """Write the next frame (uint8 0-255, or float 0-1)."""
         from ..visemes.images import write_image
 
         path = self.next_path()
         frame = np.asarray(frame)
+        if path.suffix.lower() == ".exr":
+            # EXR holds linear-light floats in [0, 1]; 8-bit frames are scaled into it.
+            pixels = frame.astype(np.float32) / 255.0 if frame.dtype == np.uint8 else frame.astype(np.float32)
+            write_image(path, np.clip(pixels, 0.0, 1.0), bits=16)
+            return
         bits = 8 if frame.dtype == np.uint8 or path.suffix.lower() == ".jpg" else 16
         write_image(path, frame if frame.dtype == np.uint8 else frame.astype(np.float32), bits=bits)
 
@@ -198,41 +373,32 @@ class FrameSequenceSink:
                 for k in range(self.written):
                     name = self.pattern % k
                     os.replace(self._tmp / name, self.directory / name)
+                self._remove_tail()
         finally:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._stack.close()
         return False
+
+    def _remove_tail(self):
+        prefix, _, rest = self.pattern.partition("%")
+        match = _PATTERN.match("%" + rest)
+        suffix = rest[match.end() - 1:]
+        number = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + "$")
+        for entry in os.scandir(self.directory):
+            found = number.match(entry.name)
+            if found and int(found.group(1)) >= self.written and entry.name == self.pattern % int(found.group(1)):
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(entry.path)
 
     def paths(self):
         """Return the files written, in order."""
         return [self.directory / (self.pattern % k) for k in range(self.written)]
 
 
-def write_track(track, path, *, landmark_names, viseme_labels):
-    """Write a Track as JSON or CSV: frame, time, PCA parameters, viseme weights, landmark positions.
+def _video_sink(path, job):
+    r = job.renderer
+    return VideoSink(path, r.width, r.height, job.track.fps, len(job.track), audio=job.utterance.audio,
+                     sr=job.utterance.sr)
 
-    Viseme weights are each viseme's share of the frame (the normalised
-    dominance of eq. 5.2 for the dominance engine). Landmark positions are in
-    the viseme images' pixels (origin at the top-left corner).
-    """
-    path = Path(path)
-    geometry = track.geometry()
-    weights = track.viseme_weights(viseme_labels)
-    k = track.params.shape[1]
-    if path.suffix.lower() == ".json":
-        data = {
-            "format": "imagehead-track", "version": 1, "fps": track.fps, "engine": track.engine,
-            "n_components": k, "visemes": list(viseme_labels), "landmarks": list(landmark_names),
-            "frames": [{"frame": i, "time": float(t), "params": track.params[i].tolist(),
-                        "weights": np.round(weights[i], 6).tolist(),
-                        "points": np.round(geometry[i], 4).tolist()} for i, t in enumerate(track.times)],
-        }
-        write_text_atomic(path, json.dumps(data, separators=(",", ":")) + "\n")
-        return
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["frame", "time", *[f"b{j + 1}" for j in range(k)], *[f"w_{label}" for label in viseme_labels],
-                     *[f"{name}_{axis}" for name in landmark_names for axis in "xy"]])
-    for i, t in enumerate(track.times):
-        writer.writerow([i, repr(float(t)), *map(repr, track.params[i].tolist()), *[f"{w:.6f}" for w in weights[i]],
-                         *[f"{v:.4f}" for v in geometry[i].ravel()]])
-    write_text_atomic(path, buffer.getvalue())
+
+register_sink(SinkType("video", tuple(VIDEO_SUFFIXES), _video_sink, "pixels"))
+register_sink(SinkType("frames", FRAME_SUFFIXES, lambda path, job: FrameSequenceSink(path), "pixels", sequence=True))

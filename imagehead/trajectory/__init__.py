@@ -1,17 +1,28 @@
-"""Trajectory synthesis: viseme targets to shape parameters over time."""
+"""Trajectory synthesis: viseme targets to shape parameters over time.
 
+Engines live in a registry (:mod:`imagehead.trajectory.registry`): each has a
+name, the options it accepts, a trajectory and per-frame target weights.
+"""
+
+from . import constrained  # noqa: F401 - registers the constrained engine
 from .engines import (
-           ENGINE_NAMES,
-           ENGINES,
-           dominance,
-           dominance_weights,
-           interpolate,
-           interpolate_weights,
-           sine_transition,
+    DominanceEngine,
+    InterpolateEngine,
+    dominance,
+    dominance_band,
+    dominance_blend,
+    dominance_weights,
+    interpolate,
+    interpolate_band,
+    interpolate_weights,
+    sine_transition,
 )
+from .registry import ENGINES, Engine, EngineResult, Option, engine_names, get_engine, register_engine
 from .targets import Targets, default_dominance, default_range, make_targets
-from .track import Track, frame_times, synthesize_track
+from .track import MAX_FPS, MIN_FPS, Track, frame_times, synthesize_track
 
-__all__ = ["ENGINE_NAMES", "ENGINES", "Targets", "Track", "default_dominance", "default_range", "dominance",
-           "dominance_weights", "frame_times", "interpolate", "interpolate_weights", "make_targets", "sine_transition",
+__all__ = ["ENGINES", "Engine", "EngineResult", "Option", "engine_names", "get_engine", "register_engine",
+           "DominanceEngine", "InterpolateEngine", "MAX_FPS", "MIN_FPS", "Targets", "Track", "default_dominance",
+           "default_range", "dominance", "dominance_band", "dominance_blend", "dominance_weights", "frame_times",
+           "interpolate", "interpolate_band", "interpolate_weights", "make_targets", "sine_transition",
            "synthesize_track"]

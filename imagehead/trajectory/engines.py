@@ -1,15 +1,17 @@
 """Trajectory engines: from viseme targets to shape parameters over time.
 
 Every engine is a pure function of frame times and :class:`Targets` that
-returns ``(n_times, n_components)`` parameters. Engines never see pixels or
+returns ``(n_times, n_components)`` parameters; this module registers the
+dominance and interpolate engines (see :mod:`imagehead.trajectory.registry`). Engines never see pixels or
 vertices, so the same engines drive the 2D image mode and the 3D mesh mode.
 """
 
 import numpy as np
 
-from ..errors import InputError
+from .registry import Engine, EngineResult, register_engine
 
-__all__ = ["dominance", "dominance_weights", "interpolate", "interpolate_weights", "sine_transition", "ENGINES"]
+__all__ = ["dominance", "dominance_weights", "dominance_blend", "dominance_band", "interpolate",
+           "interpolate_weights", "interpolate_band", "sine_transition", "DominanceEngine", "InterpolateEngine"]
 
 
 def dominance(tau, *, alpha, theta_back, theta_fwd, c):
@@ -92,23 +94,47 @@ def _negligible_beyond(targets):
     return float(np.max(((750.0 + spread) / theta) ** (1.0 / targets.c)))
 
 
-def _dominance_engine(times, targets, *, chunk=64):
+def _near(block, targets, reach):
+    """Return the band of targets close enough to a block of times to matter: (first, last + 1)."""
+    lo = np.searchsorted(targets.times, block[0] - reach, side="left")
+    hi = np.searchsorted(targets.times, block[-1] + reach, side="right")
+    lo = max(0, min(lo, len(targets) - 1))
+    return lo, max(hi, lo + 1)
+
+
+def dominance_blend(times, targets, *, chunk=64):
     """Blend targets by dominance, F(t) = sum D_i T_i / sum D_i, eq. (5.2), a block of frames at a time.
 
     Each block only looks at the targets close enough to matter (see
     :func:`_negligible_beyond`), so memory and time per frame stay flat
     however long the utterance; the result is the same to the last bit.
+
+    Returns
+    -------
+    params : (n_times, n_components) float ndarray
     """
     times = np.asarray(times, dtype=np.float64)
     out = np.empty((len(times), targets.params.shape[1]))
     reach = _negligible_beyond(targets)
     for start in range(0, len(times), chunk):
         block = times[start:start + chunk]
-        lo = np.searchsorted(targets.times, block[0] - reach, side="left")
-        hi = np.searchsorted(targets.times, block[-1] + reach, side="right")
-        near = _subset(targets, max(0, min(lo, len(targets) - 1)), max(hi, lo + 1))
+        near = _subset(targets, *_near(block, targets, reach))
         out[start:start + chunk] = (_normalised_dominance(block, near) * near.params[None]).sum(axis=1)
     return out
+
+
+def dominance_band(times, targets):
+    """Each target's normalised dominance (eq. 5.2, averaged over components) on a block of frames, as a band.
+
+    Returns
+    -------
+    first : int
+    weights : (n_times, n_band) float ndarray
+        Shares of targets ``first .. first + n_band - 1``, rows summing to 1.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    lo, hi = _near(times, targets, _negligible_beyond(targets))
+    return lo, _normalised_dominance(times, _subset(targets, lo, hi)).mean(axis=2)
 
 
 def _subset(targets, lo, hi):
@@ -162,25 +188,48 @@ def interpolate_weights(times, targets):
     -------
     weights : (n_times, n_targets) float ndarray
     """
-    i, j, phi = _bracket(times, targets)
-    weights = np.zeros((len(phi), len(targets.times)))
-    rows = np.arange(len(phi))
-    weights[rows, i] = 1.0 - phi
-    weights[rows, j] += phi
+    first, band = interpolate_band(times, targets)
+    weights = np.zeros((band.shape[0], len(targets.times)))
+    weights[:, first:first + band.shape[1]] = band
     return weights
 
 
-ENGINES = {"dominance": _dominance_engine, "interpolate": interpolate}
-"""Engine name to function ``(times, targets) -> (n_times, n_components)``."""
+def interpolate_band(times, targets):
+    """:func:`interpolate_weights` on a block of frames, as a band of targets (see :func:`dominance_band`)."""
+    i, j, phi = _bracket(times, targets)
+    first = int(i.min()) if len(i) else 0
+    weights = np.zeros((len(phi), int(j.max()) - first + 1 if len(j) else 1))
+    rows = np.arange(len(phi))
+    weights[rows, i - first] = 1.0 - phi
+    weights[rows, j - first] += phi
+    return first, weights
 
 
-ENGINE_NAMES = ("dominance", "interpolate", "constrained")
-"""Every engine :func:`imagehead.trajectory.synthesize_track` runs."""
+class DominanceEngine(Engine):
+    """Cohen-Massaro coarticulation: targets blended by their dominance functions (thesis 5.2, eqs. 5.1-5.2)."""
+
+    name = "dominance"
+    description = "Cohen-Massaro dominance blend of the targets (thesis 5.2)"
+
+    def trajectory(self, times, targets, model, **options):
+        """Return eq. (5.2) at `times`."""
+        return EngineResult(dominance_blend(times, targets), {})
 
 
-def engine(name):
-    """Return the engine function called `name` (the constrained engine has its own entry point)."""
-    try:
-        return ENGINES[name]
-    except KeyError:
-        raise InputError(f"unknown engine {name!r}; known: {', '.join(ENGINE_NAMES)}") from None
+class InterpolateEngine(Engine):
+    """Sine transitions through every target (thesis eq. 6.1): the over-articulated baseline."""
+
+    name = "interpolate"
+    description = "sine transitions through every target (thesis eq. 6.1)"
+
+    def trajectory(self, times, targets, model, **options):
+        """Return eq. (6.1) at `times`."""
+        return EngineResult(interpolate(times, targets), {})
+
+    def weights(self, times, targets):
+        """Share each frame between the two targets around it by eq. (6.1)'s transition."""
+        return interpolate_band(times, targets)
+
+
+register_engine(DominanceEngine())
+register_engine(InterpolateEngine())

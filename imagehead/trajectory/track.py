@@ -1,14 +1,17 @@
 """The Track: shape parameters sampled at every output frame."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError
-from .engines import dominance_weights, interpolate_weights
-from .engines import engine as get_engine
+from .registry import get_engine
 
-__all__ = ["Track", "frame_times", "synthesize_track"]
+__all__ = ["Track", "frame_times", "synthesize_track", "WEIGHT_BLOCK", "MAX_FPS", "MIN_FPS", "MAX_FRAMES"]
+
+
+WEIGHT_BLOCK = 256
+"""Frames per block when per-frame weights are computed: memory stays flat in the track's length."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -28,9 +31,9 @@ class Track:
         images of the two around each frame, thesis eq. 6.2).
     fps : float
     engine : str
-    relaxed : (n_components,) ndarray or None
-        Constrained engine: the factor each component's gamma had to be
-        raised by to meet the ranges (1: not at all).
+        The registered name of the engine that made it.
+    info : dict
+        What the engine reported (constrained: ``relaxed``).
     """
 
     times: np.ndarray
@@ -39,43 +42,79 @@ class Track:
     targets: object
     fps: float
     engine: str
-    relaxed: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def relaxed(self):
+        """Constrained engine: the factor each component's bound was raised by (1: not at all), else None."""
+        return self.info.get("relaxed")
 
     def geometry(self, frames=None):
         """Return landmark positions, ``(n_frames, n_points, n_dims)``, for all or some frames."""
         params = self.params if frames is None else self.params[frames]
         return self.model.reconstruct(params)
 
-    def target_weights(self):
+    def blocks(self, size=WEIGHT_BLOCK):
+        """Yield slices of consecutive frames, `size` at a time."""
+        for start in range(0, len(self), size):
+            yield slice(start, min(start + size, len(self)))
+
+    def target_band(self, frames):
+        """Each target's share of the frames in slice `frames`, as a band (see :meth:`Engine.weights`).
+
+        Returns
+        -------
+        first : int
+        weights : (n_frames_in_slice, n_band) float ndarray
+        """
+        return get_engine(self.engine).weights(self.times[frames], self.targets)
+
+    def target_weights(self, frames=None):
         """Return each target's share of every frame, ``(n_frames, n_targets)``, rows summing to 1.
 
-        Dominance: the normalised dominance of eq. (5.2), averaged over
-        components; interpolate: the two surrounding targets' shares of
-        eq. (6.1).
+        The engine's own weights: dominance, the normalised dominance of eq.
+        (5.2) averaged over components; interpolate, the two surrounding
+        targets' shares of eq. (6.1). Dense: for long tracks use
+        :meth:`grouped_weights`, which works a block at a time.
         """
-        if self.engine == "interpolate":
-            return interpolate_weights(self.times, self.targets)
-        # The constrained engine has no per-target blend; the dominance
-        # weights of the same targets stand in for it.
-        return dominance_weights(self.times, self.targets).mean(axis=2)
+        frames = slice(None) if frames is None else frames
+        times = self.times[frames]
+        out = np.zeros((len(times), len(self.targets)))
+        for start in range(0, len(times), WEIGHT_BLOCK):
+            first, band = get_engine(self.engine).weights(times[start:start + WEIGHT_BLOCK], self.targets)
+            out[start:start + WEIGHT_BLOCK, first:first + band.shape[1]] = band
+        return out
 
-    def grouped_weights(self, groups, names):
+    def grouped_weights(self, groups, names, frames=None):
         """Return the frames' target weights summed by group: ``(n_frames, len(names))``.
 
         ``groups[i]`` is the name (one of `names`) target i counts towards.
+        Computed a block of frames at a time, so memory stays flat however
+        long the track.
         """
         column = {name: i for i, name in enumerate(names)}
         owner = np.array([column[group] for group in groups])
-        out = np.zeros((len(self), len(names)))
-        np.add.at(out.T, owner, self.target_weights().T)
+        frames = slice(0, len(self)) if frames is None else slice(*frames.indices(len(self)))
+        out = np.zeros((frames.stop - frames.start, len(names)))
+        for start in range(frames.start, frames.stop, WEIGHT_BLOCK):
+            stop = min(start + WEIGHT_BLOCK, frames.stop)
+            first, band = self.target_band(slice(start, stop))
+            rows = out[start - frames.start:stop - frames.start]
+            np.add.at(rows.T, owner[first:first + band.shape[1]], band.T)
         return out
 
-    def viseme_weights(self, labels):
+    def viseme_weights(self, labels, frames=None):
         """Return the frames' weights summed per viseme label: ``(n_frames, len(labels))``."""
-        return self.grouped_weights(self.targets.labels, labels)
+        return self.grouped_weights(self.targets.labels, labels, frames)
 
     def __len__(self):
         return len(self.times)
+
+
+MAX_FRAMES = 2_160_000
+"""Most frames one track holds: 24 hours at 25 fps (its parameters alone then take about 170 MB)."""
+MIN_FPS, MAX_FPS = 1.0, 1000.0
+"""Frame rates the engines sample at: below 1 fps nothing moves visibly, above 1000 no display shows it."""
 
 
 def frame_times(start, end, fps):
@@ -84,18 +123,21 @@ def frame_times(start, end, fps):
     Raises
     ------
     InputError
-        If fps is not a positive finite number.
+        If fps is not a number in [:data:`MIN_FPS`, :data:`MAX_FPS`].
     """
-    if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
-        raise InputError(f"fps={fps!r} must be a positive number")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not (
+            MIN_FPS <= fps <= MAX_FPS):
+        raise InputError(f"fps={fps!r} must be a number from {MIN_FPS:g} to {MAX_FPS:g}")
+    if not (np.isfinite(start) and np.isfinite(end)) or (end - start) * fps > MAX_FRAMES:
+        raise InputError(f"{start:g}-{end:g} s at {fps:g} fps would be more than {MAX_FRAMES:,} frames "
+                         f"(a day at 25 fps), the most one track holds; split the utterance")
     first = int(np.ceil(start * fps - 1e-9))
     last = int(np.ceil(end * fps - 1e-9))
     return np.arange(first, max(last, first + 1)) / fps
 
 
-def synthesize_track(targets, model, *, fps=25.0, engine="dominance", articulation=0.5, gamma=None, relax=False,
-                     constraints=None):
-    """Run a trajectory engine over the targets at the frame rate.
+def synthesize_track(targets, model, *, fps=25.0, engine="dominance", **options):
+    """Run a registered trajectory engine over the targets at the frame rate.
 
     Parameters
     ----------
@@ -103,31 +145,26 @@ def synthesize_track(targets, model, *, fps=25.0, engine="dominance", articulati
     model : ShapeModel
     fps : float
         Frames per second.
-    engine : {'dominance', 'interpolate', 'constrained'}
-    articulation : float
-        Constrained engine: from 0 (hypo) to 1 (hyper), sets gamma (see
-        :func:`imagehead.trajectory.constrained.gamma_for`).
-    gamma : float or (n_components,) array_like, optional
-        Constrained engine: the acceleration bound itself (overrides
-        `articulation`).
-    relax : bool
-        Constrained engine: raise gamma where the ranges cannot be met.
-    constraints : dict of int to list of (time, derivative, value), optional
-        Constrained engine: more equality constraints per component, e.g.
-        ``{0: [(1.5, 0, 20.0)]}`` holds component 1 at 20 at 1.5 s.
+    engine : str
+        A registered engine (see :data:`imagehead.trajectory.ENGINES`):
+        'dominance', 'interpolate', 'constrained', ...
+    **options
+        The engine's options (its :attr:`Engine.options`), e.g. for
+        'constrained': ``articulation``, ``gamma``, ``relax``,
+        ``constraints``.
 
     Returns
     -------
     Track
-    """
-    times = frame_times(targets.start, targets.end, fps)
-    if engine == "constrained":
-        from .constrained import constrained, gamma_for
 
-        bound = gamma_for(model.variances, articulation) if gamma is None else gamma
-        params, relaxed = constrained(times, targets, gamma=bound, relax=relax, extra=constraints)
-        return Track(times=times, params=params, model=model, targets=targets, fps=float(fps), engine=engine,
-                     relaxed=relaxed)
-    function = get_engine(engine)
-    return Track(times=times, params=function(times, targets), model=model, targets=targets, fps=float(fps),
-                 engine=engine)
+    Raises
+    ------
+    InputError
+        For an unknown engine, an option it does not take or a bad value.
+    """
+    chosen = get_engine(engine)
+    options = chosen.check_options(options)
+    times = frame_times(targets.start, targets.end, fps)
+    result = chosen.trajectory(times, targets, model, **options)
+    return Track(times=times, params=result.params, model=model, targets=targets, fps=float(fps), engine=chosen.name,
+                 info=dict(result.info))

@@ -1,0 +1,70 @@
+"""3D outputs: GLB with morph-weight animation (+ the audio beside it), and one mesh file per frame."""
+
+import contextlib
+from pathlib import Path
+
+import numpy as np
+
+from .._io import atomic_path
+from ..render.sinks import FrameSequenceSink, SinkType, register_sink
+from .gltf import write_glb
+
+__all__ = ["GlbSink", "MeshSequenceSink", "MESH_SUFFIXES"]
+
+MESH_SUFFIXES = (".obj", ".ply")
+
+
+class GlbSink:
+    """The mesh with one morph target per shape component and an animation of their weights (the track).
+
+    The audio, when there is some, is written beside as ``.wav`` (glTF has
+    no audio); both files appear together or not at all.
+    """
+
+    def __init__(self, path, job):
+        self.path, self.job = Path(path), job
+
+    def __enter__(self):
+        self._stack = contextlib.ExitStack()
+        return self
+
+    def write(self, track):
+        """Write the GLB (and WAV) for `track`."""
+        face, model, utterance = self.job.face, track.model, self.job.utterance
+        base = face.full(model.mean)
+        components = np.zeros((model.n_components, *face.vertices.shape))
+        components[:, face.moving] = model.components.reshape(model.n_components, -1, 3)
+        glb = self._stack.enter_context(atomic_path(self.path))
+        if utterance.audio is not None:
+            from ..speech import write_audio
+
+            wav = self._stack.enter_context(atomic_path(_wav(self.path)))
+            write_audio(wav, utterance.audio, utterance.sr)
+        write_glb(glb, base, face.faces, colours=face.colours, targets=components,
+                  target_names=[f"pc{j + 1}" for j in range(model.n_components)],
+                  animation=(track.times, track.params))
+
+    def __exit__(self, kind, value, traceback):
+        return self._stack.__exit__(kind, value, traceback)
+
+
+class MeshSequenceSink(FrameSequenceSink):
+    """One mesh file per frame (``name_%05d.obj`` or ``.ply``), written by trimesh."""
+
+    def __init__(self, path, job):
+        super().__init__(path)
+        self.faces = job.face.faces
+
+    def write(self, vertices):
+        """Write the next frame's mesh."""
+        import trimesh
+
+        trimesh.Trimesh(vertices, self.faces, process=False).export(self.next_path())
+
+
+def _wav(path):
+    return Path(path).with_suffix(".wav")
+
+
+register_sink(SinkType("glb", (".glb",), GlbSink, "track", modes=("mesh",), side_files=lambda p: [_wav(p)]))
+register_sink(SinkType("meshes", MESH_SUFFIXES, MeshSequenceSink, "vertices", sequence=True, modes=("mesh",)))
