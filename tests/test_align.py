@@ -1,4 +1,5 @@
 import difflib
+import re
 
 import numpy as np
 import pytest
@@ -6,6 +7,8 @@ import soundfile
 
 from imagehead import InputError, utterance_from_audio, utterance_from_text
 from imagehead.speech import audio as audio_io
+from imagehead.speech import is_silence, write_audio
+from imagehead.speech.align import MIN_COVERAGE
 
 
 def boundary_errors(reference, aligned):
@@ -115,3 +118,84 @@ def test_transcript_without_words(spoken, text):
 def test_array_audio_needs_its_rate(spoken):
     with pytest.raises(InputError, match="sample rate"):
         utterance_from_audio(spoken.audio, "hello")
+
+
+THREE_SECONDS = "the quick brown fox jumps over the lazy dog by the river"
+GRID_TRANSCRIPTS = {"swwp2s": "set white with p two soon", "pwij3p": "place white in j three please"}
+
+
+@pytest.fixture(scope="module")
+def take1(tmp_path_factory):
+    """A 3 s sentence spoken by espeak-ng, as a WAV file, and its Utterance."""
+    spoken = utterance_from_text(THREE_SECONDS)
+    path = tmp_path_factory.mktemp("takes") / "take1.wav"
+    write_audio(path, spoken.audio, spoken.sr)
+    return path, spoken
+
+
+def spoken_seconds(utterance):
+    return sum(end - start for phone, start, end in utterance if not is_silence(phone))
+
+
+def test_transcript_covering_a_fraction_of_the_speech_is_refused_with_the_figures(take1):
+    path, spoken = take1
+    assert 2.5 < spoken.duration < 4.0
+    with pytest.raises(InputError, match=r"the transcript \('the'\) covers (\d+\.\d) s of the (\d+\.\d) s "
+                                         r"of speech in '.*take1\.wav'; is it the whole transcript\? "
+                                         r"use force=True \(--force\)") as caught:
+        utterance_from_audio(path, "the")
+    covered, total = map(float, re.search(r"covers (\S+) s of the (\S+) s", str(caught.value)).groups())
+    assert covered < MIN_COVERAGE * total
+    # The speech measured is the sentence's (espeak-ng's phones minus the
+    # digital silence of its stop closures), not a fraction of it.
+    assert 0.7 * spoken_seconds(spoken) <= total <= spoken.duration
+
+
+def test_force_keeps_the_partial_alignment(take1):
+    path, _ = take1
+    u = utterance_from_audio(path, "the", force=True)
+    speech = [p for p in u.phones if not is_silence(p)]
+    assert speech[0] == "dh" and len(speech) == 2  # "the": dh ah or dh iy
+    assert u.bounds[-1] == pytest.approx(u.audio.shape[0] / u.sr)
+
+
+def test_the_whole_transcript_aligns(take1):
+    path, spoken = take1
+    u = utterance_from_audio(path, THREE_SECONDS)
+    assert spoken_seconds(u) > 0.8 * spoken_seconds(spoken)
+
+
+def test_partial_transcript_refused_for_array_audio_too(spoken):
+    with pytest.raises(InputError, match="of speech in audio; is it the whole transcript"):
+        utterance_from_audio(spoken.audio, "the time", sr=spoken.sr)
+    forced = utterance_from_audio(spoken.audio, "the time", sr=spoken.sr, force=True)
+    speech = [p for p in forced.phones if not is_silence(p)]
+    assert speech[0] == "dh" and speech[-3:] == ["t", "ay", "m"]
+
+
+@pytest.mark.parametrize("clip", sorted(GRID_TRANSCRIPTS))
+def test_grid_recordings_with_their_transcripts_pass_the_coverage_check(grid_dir, clip):
+    u = utterance_from_audio(grid_dir / f"{clip}.wav", GRID_TRANSCRIPTS[clip])
+    assert spoken_seconds(u) > 1.2  # about 1.7 s of speech in each 3 s clip
+    with pytest.raises(InputError, match=rf"covers .* of speech in '.*{clip}\.wav'"):
+        utterance_from_audio(grid_dir / f"{clip}.wav", GRID_TRANSCRIPTS[clip].split()[0])
+
+
+def test_speech_frames_finds_speech_energy_above_the_noise_floor():
+    sr = 16000
+    rng = np.random.default_rng(1)
+    noise = 1e-3 * rng.standard_normal(3 * sr)  # -60 dBFS floor
+    loud = noise.copy()
+    t = np.arange(sr) / sr
+    loud[sr:2 * sr] += 0.3 * np.sin(2 * np.pi * 200 * t)  # 1 s at about -13 dBFS
+    speech = audio_io.speech_frames(loud.astype(np.float32), sr)
+    assert speech.size == 3 * sr // round(audio_io.SPEECH_FRAME_S * sr)
+    assert speech.sum() * audio_io.SPEECH_FRAME_S == pytest.approx(1.0, abs=0.04)
+    frame_centres = (np.arange(speech.size) + 0.5) * audio_io.SPEECH_FRAME_S
+    assert np.all((frame_centres[speech] > 1.0) & (frame_centres[speech] < 2.0))
+    # Steady noise alone stands nowhere 10 dB above its own floor: no speech.
+    assert not audio_io.speech_frames(noise.astype(np.float32), sr).any()
+    # Quiet sounds more than 30 dB below the loudest are not speech.
+    quiet = loud.copy()
+    quiet[:sr] += 0.005 * np.sin(2 * np.pi * 200 * t)  # -49 dBFS, 36 dB below
+    assert audio_io.speech_frames(quiet.astype(np.float32), sr).sum() == speech.sum()

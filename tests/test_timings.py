@@ -1,10 +1,13 @@
+import json
+import re
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from imagehead import InputError, Utterance, read_timings, write_timings
-from imagehead.speech import PHONES
+from imagehead.speech import MAX_DURATION_S, PHONES
 
 from .conftest import DATA
 
@@ -12,10 +15,36 @@ SUFFIXES = [".segs", ".lab", ".TextGrid", ".csv", ".json"]
 
 
 def quantized(utterance, suffix):
-    """The utterance as a format with limited time resolution must store it."""
-    if suffix != ".lab":
-        return utterance
-    return Utterance(utterance.phones, np.round(utterance.bounds * 1e7) * 1e-7)
+    """The utterance as the format stores it: seconds to 1 ns, .lab in 100 ns units.
+
+    Each time is the double nearest the rounded decimal (what reading the
+    decimal gives), computed independently of the writer: '%.9f' rounds
+    correctly, and an integer count divided by 10**7 is correctly rounded.
+    """
+    if suffix == ".lab":
+        bounds = [round(b * 10**7) / 10**7 for b in utterance.bounds.tolist()]
+    else:
+        bounds = [float(f"{b:.9f}") for b in utterance.bounds.tolist()]
+    return Utterance(utterance.phones, bounds)
+
+
+# A time as a file may hold it: digits with at most 9 decimals (1 ns), or an
+# integer count of 100 ns for .lab; never 17-digit noise, exponents or -0.0.
+TIME_TOKEN = re.compile(r"\d+(\.\d{1,9})?")
+
+
+def time_tokens(text, suffix):
+    """The time fields of a written timing file, as strings."""
+    if suffix == ".json":
+        return [str(v) for p in json.loads(text, parse_float=str, parse_int=str)["phones"]
+                for v in (p["start"], p["end"])]
+    if suffix == ".TextGrid":
+        return re.findall(r"x(?:min|max) = (\S+)", text)
+    if suffix == ".csv":
+        return [f for row in text.splitlines()[1:] for f in row.split(",")[1:]]
+    if suffix == ".segs":
+        return [row.split()[0] for row in text.splitlines()[1:]]
+    return [f for row in text.splitlines() for f in row.split()[:2]]
 
 
 @pytest.mark.parametrize("suffix", SUFFIXES)
@@ -56,7 +85,9 @@ def utterances(draw):
 def test_round_trip_property(tmp_path, suffix, utterance):
     path = tmp_path / f"p{suffix}"
     write_timings(utterance, path)
+    assert all(TIME_TOKEN.fullmatch(t) for t in time_tokens(path.read_text(), suffix)), path.read_text()
     back = read_timings(path)
+    # The file holds each time to its resolution, exactly (no drift beyond it).
     expected = quantized(utterance, suffix)
     if len(back) == len(expected) + 1:
         # A phone starting after 0 is preceded by silence when read back.
@@ -65,7 +96,138 @@ def test_round_trip_property(tmp_path, suffix, utterance):
         assert np.array_equal(back.bounds[1:], expected.bounds)
         return
     assert back.phones == expected.phones
-    assert np.allclose(back.bounds, expected.bounds, atol=1e-7 if suffix == ".lab" else 0, rtol=0)
+    assert np.array_equal(back.bounds, expected.bounds)
+    # Times already at the format's resolution come back unchanged.
+    write_timings(back, tmp_path / f"again{suffix}")
+    assert read_timings(tmp_path / f"again{suffix}") == back
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+def test_times_are_written_as_the_shortest_exact_decimal(tmp_path, suffix):
+    # 0.1 + 0.2 is 0.30000000000000004; 8000000 HTK units times 1e-7 is 0.7999999999999999.
+    u = Utterance(("sil", "aa", "m", "sil"), [0.0, 0.1 + 0.2, 0.57, 8000000 * 1e-7, 1.25])
+    path = tmp_path / f"n{suffix}"
+    write_timings(u, path)
+    text = path.read_text()
+    assert "0000001" not in text and "9999999" not in text and "-0" not in text
+    expected = ["0", "3000000", "5700000", "8000000", "12500000"] if suffix == ".lab" else \
+        ["0.0", "0.3", "0.57", "0.8", "1.25"]
+    tokens = time_tokens(text, suffix)
+    assert set(tokens) == set(expected[1:] if suffix == ".segs" else expected)  # .segs has ends only
+    assert read_timings(path).bounds.tolist() == [0.0, 0.3, 0.57, 0.8, 1.25]
+
+
+def test_lab_units_read_as_the_nearest_second():
+    # The file ends at 8000000 units, 0.8 s; reading must give that double, not
+    # 8000000 * 1e-7 = 0.7999999999999999, which a writer would then print.
+    assert read_timings(DATA / "hts_fullcontext.lab").bounds[-1] == 0.8
+
+
+@pytest.mark.parametrize(("suffix", "bounds", "message"), [
+    (".csv", [0.0, 0.1, 0.1 + 4e-10], r"phone 1 \('aa'.*shorter than the format's 1 ns resolution"),
+    (".lab", [0.0, 0.1, 0.10000002], r"phone 1 \('aa'.*shorter than the format's 100 ns resolution"),
+    (".json", [0.0, 1.0, MAX_DURATION_S + 1], "86400 s"),
+])
+def test_writer_refuses_what_the_file_cannot_hold(tmp_path, suffix, bounds, message):
+    path = tmp_path / f"w{suffix}"
+    with pytest.raises(InputError, match=message):
+        write_timings(Utterance(("sil", "aa"), bounds), path)
+    assert not path.exists()
+
+
+ABSURD = {
+    ".segs": "#\n0.5 100 sil\n{t} 100 aa\n",
+    ".lab": "0 5000000 sil\n5000000 {t} aa\n",
+    ".csv": "phone,start,end\nsil,0,0.5\naa,0.5,{t}\n",
+    ".json": '{{"phones": [{{"phone": "sil", "start": 0, "end": 0.5}}, {{"phone": "aa", "start": 0.5, "end": {t}}}]}}',
+    ".TextGrid": ('File type = "ooTextFile"\nObject class = "TextGrid"\nxmin = 0\nxmax = {t}\ntiers? <exists>\n'
+                  'size = 1\nitem []:\nitem [1]:\nclass = "IntervalTier"\nname = "phones"\nxmin = 0\n'
+                  'xmax = {t}\nintervals: size = 2\nintervals [1]:\nxmin = 0\nxmax = 0.5\ntext = "sil"\n'
+                  'intervals [2]:\nxmin = 0.5\nxmax = {t}\ntext = "aa"\n'),
+}
+WHERE = {".segs": "line 3", ".lab": "line 2", ".csv": "line 3", ".json": "phone 2", ".TextGrid": "interval 2"}
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+@pytest.mark.parametrize("seconds", [1e12, 1e300, MAX_DURATION_S * 1.0001])
+def test_absurd_times_are_refused_naming_file_line_and_value(tmp_path, suffix, seconds):
+    assert MAX_DURATION_S == 24 * 3600
+    value = str(round(seconds * 10**7)) if suffix == ".lab" else repr(seconds)
+    path = tmp_path / f"absurd{suffix}"
+    path.write_text(ABSURD[suffix].format(t=value))
+    shown = f"{seconds:g}".replace("+", r"\+")
+    with pytest.raises(InputError, match=rf"absurd{re.escape(suffix)}, {WHERE[suffix]}: end time {shown} s "
+                                         r"is beyond 86400 s \(24 hours\).*in seconds"):
+        read_timings(path)
+    # Just inside the limit reads.
+    path.write_text(ABSURD[suffix].format(t=str(86400 * 10**7) if suffix == ".lab" else "86400"))
+    assert read_timings(path).bounds[-1] == MAX_DURATION_S
+
+
+@pytest.mark.parametrize("suffix", SUFFIXES)
+@pytest.mark.parametrize("value", ["inf", "nan", "1e400", "-inf"])
+def test_times_that_are_not_finite_are_refused(tmp_path, suffix, value):
+    if suffix == ".json":
+        value = {"inf": "Infinity", "nan": "NaN", "-inf": "-Infinity"}.get(value, value)
+    path = tmp_path / f"inf{suffix}"
+    path.write_text(ABSURD[suffix].format(t=value))
+    with pytest.raises(InputError, match=rf"inf{re.escape(suffix)}"):
+        read_timings(path)
+
+
+def test_an_absurd_time_is_refused_before_the_labels_are_read(tmp_path):
+    path = tmp_path / "order.lab"
+    path.write_text("0 5000000 zork\n5000000 10000000000000000000 aa\n")
+    with pytest.raises(InputError, match="line 2: end time 1e\\+12 s"):
+        read_timings(path)
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ('{"phones": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
+    ('{"phones": 5}', r"'phones' must be a list of phone objects, got a number \(5\)"),
+    ('{"phones": "sil"}', "'phones' must be a list of phone objects, got a string"),
+    ('{"phones": null}', "'phones' must be a list of phone objects, got null"),
+    ("5", "the JSON must be a list of phone objects, got a number"),
+    ('{"phone": "sil"}', "has no 'phones' field"),
+    ('{"phones": [{"phone": "sil", "start": 0, "end": 1}, 5]}', r"phone 2 must be an object.*got a number \(5\)"),
+    ('{"phones": [[0, 1, "sil"]]}', "phone 1 must be an object.*got a list"),
+    ('{"phones": [{"phone": "sil", "start": 0}]}', "phone 1 has no 'end' field"),
+    ('{"phones": [{"start": 0, "end": 1}]}', "phone 1 has no 'phone' field"),
+    ('{"phones": [{"phone": "sil", "start": "0", "end": 1}]}', r"phone 1: 'start' must be a finite number.*\"0\""),
+    ('{"phones": [{"phone": "sil", "start": 0, "end": {"s": 1}}]}', "phone 1: 'end' must be a finite number"),
+    ('{"phones": [{"phone": ["sil"], "start": 0, "end": 1}]}', "phone 1: 'phone' must be a string, got a list"),
+    ('{"phones": [{"phone": "sil", "start": 0, "end": 1' + "0" * 400 + "}]}", "'end' must be a finite number"),
+])
+def test_malformed_json_names_the_entry_and_the_field(tmp_path, content, message):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    with pytest.raises(InputError, match=message) as caught:
+        read_timings(path)
+    assert str(caught.value).startswith(str(path))
+    assert "\n" not in str(caught.value)
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5)
+    | st.sampled_from(["sil", "aa", "phone", "start", "end", "phones"]),
+    lambda children: st.lists(children, max_size=4)
+    | st.dictionaries(st.sampled_from(["phone", "start", "end", "phones", "x"]), children, max_size=4),
+    max_leaves=20,
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(value=json_values, depth=st.sampled_from([0, 0, 1, 3, 5000, 200_000]))
+def test_any_json_gives_an_utterance_or_input_error(tmp_path, value, depth):
+    path = tmp_path / "any.json"
+    path.write_text("[" * depth + json.dumps(value) + "]" * depth)
+    try:
+        u = read_timings(path)
+    except InputError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    assert isinstance(u, Utterance) and u.bounds[-1] <= MAX_DURATION_S
 
 
 def test_festival_segs_as_festival_writes_them():

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import click
 
-from ..speech import TIMING_SUFFIXES, is_timing_path, write_audio, write_timings
+from ..speech import TIMING_SUFFIXES, is_timing_path, utterance_from_audio, write_audio, write_timings
 from ._common import load_utterance, reports_errors, speech_options
 
 
@@ -13,21 +13,28 @@ from ._common import load_utterance, reports_errors, speech_options
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help=f"Timing file to write ({', '.join(TIMING_SUFFIXES)}); default: a table on stdout.")
 @click.option("--wav", type=click.Path(dir_okay=False), help="Also write the utterance's audio (.wav, .flac, .ogg).")
+@click.option("--force", is_flag=True,
+              help="With --audio: keep the alignment even if --text covers less than half of the speech.")
 @reports_errors
-def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav):
-    r"""Phones with times from TEXT, from --audio with --text, or from TIMINGS.
+def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav, force):
+    """Phones with times from TEXT, from --audio with --text, or from TIMINGS.
 
     \b
     Examples:
       imagehead phones "the time is now quarter to ten" -o t.json --wav t.wav
       imagehead phones --audio take1.wav --text "hello world" -o take1.TextGrid
       imagehead phones take1.lab -o take1.csv
-    """
+    """  # noqa: D301 -- click needs the real \b character, which a raw docstring would not hold
     if output is not None and not is_timing_path(output):
         raise click.UsageError(f"-o {output!r}: the suffix must be one of {', '.join(TIMING_SUFFIXES)}")
     if wav is not None and Path(wav).suffix.lower() not in (".wav", ".flac", ".ogg"):
         raise click.UsageError(f"--wav {wav!r}: the suffix must be .wav, .flac or .ogg")
-    utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet)
+    if force and (audio is None or (source is not None and is_timing_path(source))):
+        raise click.UsageError("--force only applies to aligning --audio to its --text")
+    if force and source is None and text is not None:
+        utterance = utterance_from_audio(audio, text, force=True)
+    else:  # load_utterance also reports --audio without --text, or with TEXT
+        utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet)
     if wav is not None and utterance.audio is None:
         raise click.UsageError("--wav: this utterance has no audio (a timing file without --audio)")
     if output is None:

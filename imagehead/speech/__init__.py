@@ -20,12 +20,12 @@ from . import espeak, festival
 from .align import align
 from .audio import load_audio, write_audio
 from .phoneset import ALPHABETS, PAUSE, PHONES, SILENCE, Phone, ipa_to_phones, is_silence, normalize_phone, phone_info
-from .timings import TIMING_SUFFIXES, is_timing_path, read_timings, write_timings
+from .timings import MAX_DURATION_S, TIMING_SUFFIXES, is_timing_path, read_timings, write_timings
 from .utterance import Utterance
 
 __all__ = [
     "Utterance", "Phone", "PHONES", "SILENCE", "PAUSE", "ALPHABETS", "TTS_ENGINES",
-    "TIMING_SUFFIXES", "utterance_from_text", "utterance_from_audio",
+    "TIMING_SUFFIXES", "MAX_DURATION_S", "utterance_from_text", "utterance_from_audio",
     "utterance_from_timings", "read_timings", "write_timings", "load_audio",
     "write_audio", "normalize_phone", "ipa_to_phones", "phone_info", "is_silence",
     "is_timing_path",
@@ -69,7 +69,7 @@ def utterance_from_text(text, *, tts="espeak", voice=None, rate=175):
     raise InputError(f"tts={tts!r} is not one of {', '.join(TTS_ENGINES)}")
 
 
-def utterance_from_audio(audio, text, *, sr=None):
+def utterance_from_audio(audio, text, *, sr=None, force=False):
     """Time the phones of a recording by forced alignment to its transcript.
 
     Parameters
@@ -81,6 +81,9 @@ def utterance_from_audio(audio, text, *, sr=None):
         The English transcript.
     sr : int, optional
         Sample rate, required when `audio` is an array.
+    force : bool
+        Accept an alignment whose words cover less than half of the
+        recording's speech energy (see Raises).
 
     Returns
     -------
@@ -91,16 +94,18 @@ def utterance_from_audio(audio, text, *, sr=None):
     ------
     InputError
         Unreadable, silent or non-audio files; a transcript with no words or
-        one that cannot be aligned.
+        one that cannot be aligned; unless `force`, a transcript that covers
+        less than half of the speech (words missing: "hello" for a whole
+        sentence), with the figures.
     """
     if isinstance(audio, (str, Path)):
         if sr is not None:
             raise InputError("sr= is only for audio given as an array; a file carries its own rate")
         samples, rate = load_audio(audio)
-        return align(samples, rate, text, source=repr(str(audio)))
+        return align(samples, rate, text, source=repr(str(audio)), force=force)
     if sr is None:
         raise InputError("audio given as an array needs its sample rate: sr=...")
-    return align(np.asarray(audio), int(sr), text)
+    return align(np.asarray(audio), int(sr), text, force=force)
 
 
 def utterance_from_timings(path, *, audio=None, tier=None, alphabet="arpabet"):

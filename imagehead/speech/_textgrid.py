@@ -113,17 +113,21 @@ def _quote(text):
 def format_textgrid(tiers, xmin, xmax):
     """Format interval tiers ``[(name, [(start, end, label), ...]), ...]`` as a long-form TextGrid.
 
-    Each tier's intervals must tile [xmin, xmax]; times are written with
-    ``repr`` so they read back exactly.
+    Each tier's intervals must tile [xmin, xmax]. Times are given as the
+    decimal strings to write (the caller picks their precision), or as
+    floats, written with ``repr`` so that they read back exactly.
     """
+    def number(value):
+        return value if isinstance(value, str) else repr(float(value))
+
     lines = ['File type = "ooTextFile"', 'Object class = "TextGrid"', "",
-             f"xmin = {float(xmin)!r}", f"xmax = {float(xmax)!r}", "tiers? <exists>",
+             f"xmin = {number(xmin)}", f"xmax = {number(xmax)}", "tiers? <exists>",
              f"size = {len(tiers)}", "item []:"]
     for i, (name, intervals) in enumerate(tiers, start=1):
         lines += [f"    item [{i}]:", '        class = "IntervalTier"', f"        name = {_quote(name)}",
-                  f"        xmin = {float(xmin)!r}", f"        xmax = {float(xmax)!r}",
+                  f"        xmin = {number(xmin)}", f"        xmax = {number(xmax)}",
                   f"        intervals: size = {len(intervals)}"]
         for j, (start, end, label) in enumerate(intervals, start=1):
-            lines += [f"        intervals [{j}]:", f"            xmin = {float(start)!r}",
-                      f"            xmax = {float(end)!r}", f"            text = {_quote(label)}"]
+            lines += [f"        intervals [{j}]:", f"            xmin = {number(start)}",
+                      f"            xmax = {number(end)}", f"            text = {_quote(label)}"]
     return "\n".join(lines) + "\n"

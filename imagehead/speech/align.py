@@ -13,14 +13,19 @@ import numpy as np
 
 from ..errors import InputError, MissingDependencyError
 from . import espeak
-from .audio import check_not_silent, load_audio, resample, to_mono
-from .phoneset import PAUSE, SILENCE, normalize_phone
+from .audio import SPEECH_FRAME_S, check_not_silent, load_audio, resample, speech_frames, to_mono
+from .phoneset import PAUSE, SILENCE, is_silence, normalize_phone
 from .utterance import Utterance
 
-__all__ = ["align", "align_file", "ALIGNER_SR"]
+__all__ = ["align", "align_file", "ALIGNER_SR", "MIN_COVERAGE"]
 
 ALIGNER_SR = 16000
 """Sample rate in Hz the bundled acoustic model was trained on."""
+
+MIN_COVERAGE = 0.5
+"""Least share of a recording's speech (see :func:`~imagehead.speech.audio.speech_frames`)
+the aligned words must cover; less means the transcript is missing words.
+"""
 
 _FRAME_S = 0.01  # pocketsphinx's default frame rate is 100 frames per second
 
@@ -76,7 +81,7 @@ def _ensure_pronunciations(decoder, words):
         decoder.add_word(word, " ".join(cmu), True)
 
 
-def align(audio, sr, text, *, source="audio"):
+def align(audio, sr, text, *, source="audio", force=False):
     """Align speech to its transcript and return the timed phones.
 
     Parameters
@@ -90,6 +95,9 @@ def align(audio, sr, text, *, source="audio"):
         What is said, in English.
     source : str
         Name for messages.
+    force : bool
+        Return the alignment even when the transcript's words cover less
+        than :data:`MIN_COVERAGE` of the recording's speech.
 
     Returns
     -------
@@ -100,7 +108,11 @@ def align(audio, sr, text, *, source="audio"):
     Raises
     ------
     InputError
-        If the audio is silent or the transcript cannot be aligned to it.
+        If the audio is silent, the transcript cannot be aligned to it, or
+        (unless `force`) the aligned words cover less than half of the
+        recording's speech energy: a transcript with words missing, which
+        the aligner would otherwise fit silently into part of the speech
+        and leave the rest silent.
     """
     audio = np.asarray(audio, dtype=np.float32)
     if audio.ndim not in (1, 2) or audio.shape[0] == 0:
@@ -156,10 +168,34 @@ def align(audio, sr, text, *, source="audio"):
         result.append((SILENCE, result[-1][2], duration))
     elif result[-1][0] == PAUSE:
         result[-1] = (SILENCE, *result[-1][1:])
-    return Utterance.from_segments(result, audio=audio, sr=sr, source=source)
+    utterance = Utterance.from_segments(result, audio=audio, sr=sr, source=source)
+    if not force:
+        _check_coverage(utterance, mono, sr, words, source)
+    return utterance
 
 
-def align_file(path, text):
+def _check_coverage(utterance, mono, sr, words, source):
+    """Refuse an alignment whose words cover less than MIN_COVERAGE of the speech."""
+    speech = speech_frames(mono, sr)
+    total = int(speech.sum())
+    if total == 0:
+        return  # no frame stands out of the floor (a steady tone): nothing to compare
+    centres = (np.arange(speech.size) + 0.5) * SPEECH_FRAME_S
+    phone = np.clip(np.searchsorted(utterance.bounds, centres, side="right") - 1, 0, len(utterance) - 1)
+    spoken = ~np.array([is_silence(p) for p in utterance.phones])[phone]
+    covered = int((speech & spoken).sum())
+    if covered < MIN_COVERAGE * total:
+        transcript = " ".join(words)
+        if len(transcript) > 40:
+            transcript = transcript[:37] + "..."
+        raise InputError(
+            f"the transcript ({transcript!r}) covers {covered * SPEECH_FRAME_S:.1f} s of the "
+            f"{total * SPEECH_FRAME_S:.1f} s of speech in {source}; is it the whole transcript? "
+            "use force=True (--force) to render anyway"
+        )
+
+
+def align_file(path, text, *, force=False):
     """Align an audio file to its transcript; see :func:`align`."""
     audio, sr = load_audio(path)
-    return align(audio, sr, text, source=repr(str(path)))
+    return align(audio, sr, text, source=repr(str(path)), force=force)

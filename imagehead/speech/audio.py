@@ -10,11 +10,19 @@ import soundfile
 from .._io import atomic_path
 from ..errors import InputError
 
-__all__ = ["load_audio", "write_audio", "to_mono", "resample", "check_not_silent"]
+__all__ = ["load_audio", "write_audio", "to_mono", "resample", "check_not_silent", "speech_frames",
+           "SPEECH_FRAME_S"]
 
 _WRITE_FORMATS = {".wav": "WAV", ".flac": "FLAC", ".ogg": "OGG"}
 # Peak below this (about -70 dBFS) is silence for every practical recording.
 _SILENCE_PEAK = 3e-4
+
+SPEECH_FRAME_S = 0.02
+"""Length in seconds of the frames :func:`speech_frames` measures."""
+_BELOW_LOUDEST_DB = 30.0  # speech frames lie within this of the loudest frame...
+_ABOVE_FLOOR_DB = 10.0  # ... and this far above the noise floor
+_FLOOR_PERCENTILE = 5  # the noise floor: the level of the quietest 5 % of frames
+_DIGITAL_SILENCE_DB = -100.0  # frames of zeros count as this level
 
 
 def load_audio(path):
@@ -121,6 +129,42 @@ def check_not_silent(audio, *, source):
         raise InputError(f"audio {source} contains samples that are not numbers")
     if peak < _SILENCE_PEAK:
         raise InputError(f"audio {source} is silent (peak {peak:.2g}); there is no speech to align")
+
+
+def speech_frames(audio, sr):
+    """Mark the frames of a recording that carry speech energy.
+
+    The recording is cut into :data:`SPEECH_FRAME_S` frames and each one's
+    RMS level measured in dB. The noise floor is the level of the quietest
+    5 % of frames; a frame is speech when it is within 30 dB of the loudest
+    frame and at least 10 dB above the floor. Audio with no pause at all has
+    its floor inside the speech, so its quietest sounds are missed: the
+    measure errs towards less speech, never more.
+
+    Parameters
+    ----------
+    audio : (n_samples,) or (n_samples, n_channels) float ndarray
+        Mixed to mono first.
+    sr : int
+        Sample rate in Hz.
+
+    Returns
+    -------
+    speech : (n_frames,) bool ndarray
+        Frame ``i`` covers ``[i * SPEECH_FRAME_S, (i + 1) * SPEECH_FRAME_S)``
+        seconds; a trailing part frame is left out.
+    """
+    mono = to_mono(audio).astype(np.float64)
+    size = max(1, int(round(SPEECH_FRAME_S * sr)))
+    n_frames = mono.shape[0] // size
+    if n_frames == 0:
+        return np.zeros(0, dtype=bool)
+    frames = mono[: n_frames * size].reshape(n_frames, size)
+    rms = np.sqrt(np.mean(frames * frames, axis=1))
+    level = 20.0 * np.log10(np.maximum(rms, 10.0 ** (_DIGITAL_SILENCE_DB / 20.0)))
+    floor = np.percentile(level, _FLOOR_PERCENTILE)
+    threshold = max(level.max() - _BELOW_LOUDEST_DB, floor + _ABOVE_FLOOR_DB)
+    return level >= threshold
 
 
 def write_audio(path, audio, sr):

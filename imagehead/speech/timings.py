@@ -26,6 +26,14 @@ Formats
 ``.json``
     ``{"phones": [{"phone": "sil", "start": 0.0, "end": 0.12}, ...]}``; a
     bare list of such objects is accepted too.
+
+Times
+-----
+Every format but ``.lab`` is written in seconds rounded to 1 ns, as the
+shortest decimal that reads back to that value (``0.57``, never
+``0.5700000000000001``), so writing an utterance whose times are whole
+nanoseconds and reading it back gives the same utterance. No time may exceed
+:data:`MAX_DURATION_S`: a file that says otherwise is refused, naming the line.
 """
 
 import csv
@@ -41,9 +49,17 @@ from ._textgrid import format_textgrid, parse_textgrid
 from .phoneset import PAUSE, SILENCE, normalize_phone
 from .utterance import Utterance
 
-__all__ = ["read_timings", "write_timings", "TIMING_SUFFIXES", "is_timing_path"]
+__all__ = ["read_timings", "write_timings", "TIMING_SUFFIXES", "is_timing_path", "MAX_DURATION_S"]
 
-_HTK_UNIT = 1e-7
+MAX_DURATION_S = 86400.0
+"""The longest time, in seconds (24 hours), a phone-timing file may hold.
+
+Longer is taken for a mistake (times in milliseconds or samples, a corrupt
+file) and refused before any work, rather than rendering for days.
+"""
+
+_HTK_PER_S = 10_000_000  # HTK label times are in units of 100 ns
+_DECIMALS = 9  # seconds are written rounded to 1 ns
 _TIER_NAMES = ("phones", "phone", "segments", "segment", "phonemes", "phoneme")
 
 
@@ -58,6 +74,18 @@ def _decode(data, path):
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not UTF-8 text (bad byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+
+
+def _format_seconds(value):
+    """Seconds rounded to 1 ns, as the shortest decimal that reads back to that value.
+
+    ``0.5700000000000001`` is written ``0.57``, ``1`` as ``1.0``, and a zero
+    of either sign as ``0.0``.
+    """
+    text = f"{value:.{_DECIMALS}f}".rstrip("0")
+    if text.endswith("."):
+        text += "0"
+    return "0.0" if float(text) == 0 else text
 
 
 def _number(text, path, line, what):
@@ -88,14 +116,14 @@ def _read_segs(text, path):
     return rows
 
 
-def _write_segs(utterance, alphabet_out):
+def _write_segs(utterance, times, alphabet_out):
     out = ["#"]
-    if utterance.bounds[0] > 0:
+    if float(times[0]) > 0:
         # Each line only ends a phone, so time before the first one must be
         # written as a phone too: silence.
-        out.append(f"{float(utterance.bounds[0])!r} 100 {alphabet_out(SILENCE)}")
-    for phone, _, end in utterance:
-        out.append(f"{end!r} 100 {alphabet_out(phone)}")
+        out.append(f"{times[0]} 100 {alphabet_out(SILENCE)}")
+    for phone, end in zip(utterance.phones, times[1:], strict=True):
+        out.append(f"{end} 100 {alphabet_out(phone)}")
     return "\n".join(out) + "\n"
 
 
@@ -115,16 +143,18 @@ def _read_lab(text, path):
         start = _number(fields[0], path, number, "start time")
         end = _number(fields[1], path, number, "end time")
         if re.fullmatch(r"[+-]?\d+", fields[0]) and re.fullmatch(r"[+-]?\d+", fields[1]):
-            start, end = int(fields[0]) * _HTK_UNIT, int(fields[1]) * _HTK_UNIT
+            # Division of the exact integers gives the double nearest the
+            # decimal time (8000000 -> 0.8; * 1e-7 would give 0.7999999999999999).
+            start, end = int(fields[0]) / _HTK_PER_S, int(fields[1]) / _HTK_PER_S
         label = fields[2]
         centre = _HTS_CENTRE.match(label)
         rows.append((centre.group(1) if centre else label, start, end, number))
     return rows
 
 
-def _write_lab(utterance, alphabet_out):
-    return "".join(f"{round(a / _HTK_UNIT)} {round(b / _HTK_UNIT)} {alphabet_out(p)}\n"
-                   for p, a, b in utterance)
+def _write_lab(utterance, times, alphabet_out):
+    return "".join(f"{a} {b} {alphabet_out(p)}\n"
+                   for p, a, b in zip(utterance.phones, times[:-1], times[1:], strict=True))
 
 
 # --- Praat TextGrid -----------------------------------------------------------
@@ -154,11 +184,11 @@ def _read_textgrid(text, path, tier=None):
     return rows
 
 
-def _write_textgrid(utterance, alphabet_out):
-    intervals = [(a, b, alphabet_out(p)) for p, a, b in utterance]
-    if utterance.bounds[0] > 0:
-        intervals.insert(0, (0.0, float(utterance.bounds[0]), ""))
-    return format_textgrid([("phones", intervals)], 0.0, float(utterance.bounds[-1]))
+def _write_textgrid(utterance, times, alphabet_out):
+    intervals = [(a, b, alphabet_out(p)) for p, a, b in zip(utterance.phones, times[:-1], times[1:], strict=True)]
+    if float(times[0]) > 0:
+        intervals.insert(0, ("0.0", times[0], ""))
+    return format_textgrid([("phones", intervals)], "0.0", times[-1])
 
 
 # --- CSV and JSON -------------------------------------------------------------
@@ -191,13 +221,21 @@ def _read_csv(text, path):
     return rows
 
 
-def _write_csv(utterance, alphabet_out):
+def _write_csv(utterance, times, alphabet_out):
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["phone", "start", "end"])
-    for p, a, b in utterance:
-        writer.writerow([alphabet_out(p), repr(a), repr(b)])
+    for p, a, b in zip(utterance.phones, times[:-1], times[1:], strict=True):
+        writer.writerow([alphabet_out(p), a, b])
     return buffer.getvalue()
+
+
+_JSON_TYPES = {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+               int: "a number", float: "a number", type(None): "null"}
+
+
+def _json_kind(value):
+    return _JSON_TYPES.get(type(value), type(value).__name__)
 
 
 def _read_json(text, path):
@@ -205,16 +243,32 @@ def _read_json(text, path):
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not valid JSON ({exc})") from None
-    entries = data.get("phones") if isinstance(data, dict) else data
+    except RecursionError:
+        raise InputError(f"{path}: JSON nested too deeply to be a phone-timing file "
+                         '(expected {"phones": [{"phone": ..., "start": ..., "end": ...}, ...]})') from None
+    if isinstance(data, dict):
+        if "phones" not in data:
+            raise InputError(f"{path}: the JSON object has no 'phones' field; expected "
+                             '{"phones": [{"phone": ..., "start": ..., "end": ...}, ...]}')
+        entries, what = data["phones"], "'phones'"
+    else:
+        entries, what = data, "the JSON"
     if not isinstance(entries, list):
-        raise InputError(f"{path}: expected a list of phones or an object with a 'phones' list")
+        raise InputError(f"{path}: {what} must be a list of phone objects, got {_json_kind(entries)} "
+                         f"({_short(entries)})")
     rows = []
     for index, entry in enumerate(entries, start=1):
-        if not isinstance(entry, dict) or not {"phone", "start", "end"} <= entry.keys():
-            raise InputError(f"{path}: phone {index} must be an object with phone, start and end")
+        if not isinstance(entry, dict):
+            raise InputError(f"{path}: phone {index} must be an object with phone, start and end, "
+                             f"got {_json_kind(entry)} ({_short(entry)})")
+        missing = [key for key in ("phone", "start", "end") if key not in entry]
+        if missing:
+            raise InputError(f"{path}: phone {index} has no {' or '.join(map(repr, missing))} field "
+                             "(each phone is an object with phone, start and end)")
         phone, start, end = entry["phone"], entry["start"], entry["end"]
         if not isinstance(phone, str):
-            raise InputError(f"{path}: phone {index}: 'phone' must be a string, got {phone!r}")
+            raise InputError(f"{path}: phone {index}: 'phone' must be a string, got {_json_kind(phone)} "
+                             f"({_short(phone)})")
         times = []
         for name, value in (("start", start), ("end", end)):
             try:
@@ -222,20 +276,32 @@ def _read_json(text, path):
             except OverflowError:  # an integer too large for a float
                 ok = False
             if not ok:
-                raise InputError(f"{path}: phone {index}: '{name}' must be a finite number, got {value!r}")
+                raise InputError(f"{path}: phone {index}: '{name}' must be a finite number of seconds, "
+                                 f"got {_json_kind(value)} ({_short(value)})")
             times.append(float(value))
         rows.append((phone, *times, f"phone {index}"))
     return rows
 
 
-def _write_json(utterance, alphabet_out):
-    data = {
-        "format": "imagehead-phones",
-        "version": 1,
-        "duration": utterance.duration,
-        "phones": [{"phone": alphabet_out(p), "start": a, "end": b} for p, a, b in utterance],
-    }
-    return json.dumps(data, indent=1) + "\n"
+def _short(value, limit=40):
+    """Show a JSON value in a message, cut to `limit` characters."""
+    try:
+        text = json.dumps(value)
+    except (ValueError, TypeError, RecursionError):
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _write_json(utterance, times, alphabet_out):
+    # Written by hand so that the times appear as _format_seconds writes them
+    # (json.dumps would print every float with repr).
+    phones = ",\n".join(
+        f'  {{"phone": {json.dumps(alphabet_out(p))}, "start": {a}, "end": {b}}}'
+        for p, a, b in zip(utterance.phones, times[:-1], times[1:], strict=True)
+    )
+    duration = _format_seconds(utterance.duration)
+    return (f'{{\n "format": "imagehead-phones",\n "version": 1,\n "duration": {duration},\n'
+            f' "phones": [\n{phones}\n ]\n}}\n')
 
 
 _READERS = {".segs": _read_segs, ".lab": _read_lab, ".textgrid": _read_textgrid,
@@ -286,7 +352,8 @@ def read_timings(path, *, tier=None, alphabet="arpabet", audio=None, sr=None):
     InputError
         For a missing file, an unknown suffix, text that is not UTF-8, a
         malformed line, an unknown label, or times that are negative, not
-        numbers, zero-length, out of order or overlapping.
+        numbers, beyond :data:`MAX_DURATION_S`, zero-length, out of order or
+        overlapping.
     """
     path = Path(path)
     suffix = _suffix(path, _READERS, "read")
@@ -304,11 +371,50 @@ def read_timings(path, *, tier=None, alphabet="arpabet", audio=None, sr=None):
     rows = _read_textgrid(text, name, tier) if suffix == ".textgrid" else _READERS[suffix](text, name)
     if not rows:
         raise InputError(f"{name}: no phones found")
+    locations = [f"{name}, line {where}" if isinstance(where, int) else f"{name}, {where}"
+                 for *_, where in rows]
+    # Every time is checked before any phone is looked up or built.
+    for (_, start, end, _), location in zip(rows, locations, strict=True):
+        for what, value in (("start", start), ("end", end)):
+            _check_time(value, location, what)
     segments = []
-    for label, start, end, where in rows:
-        location = f"{name}, line {where}" if isinstance(where, int) else f"{name}, {where}"
+    for (label, start, end, _), location in zip(rows, locations, strict=True):
         segments.append((normalize_phone(label, alphabet=alphabet, source=location), start, end))
     return Utterance.from_segments(segments, audio=audio, sr=sr, source=name)
+
+
+def _check_time(value, location, what):
+    """Refuse a time that is not a number or lies beyond MAX_DURATION_S."""
+    if not math.isfinite(value):
+        raise InputError(f"{location}: {what} time {value!r} is not a finite number")
+    if value > MAX_DURATION_S:
+        raise InputError(
+            f"{location}: {what} time {value:g} s is beyond {MAX_DURATION_S:g} s (24 hours), the longest "
+            "a phone-timing file may be; are the times in seconds (not milliseconds or samples)?"
+        )
+
+
+def _file_times(utterance, suffix):
+    """Return the bounds as the file will hold them, checked to stay distinct."""
+    bounds = utterance.bounds.tolist()
+    if bounds[-1] > MAX_DURATION_S:
+        raise InputError(
+            f"cannot write phone timings ending at {bounds[-1]:g} s: the longest a timing file may be "
+            f"is {MAX_DURATION_S:g} s (24 hours)"
+        )
+    if suffix == ".lab":
+        times, resolution = [round(b * _HTK_PER_S) for b in bounds], "100 ns"
+        distinct = times
+    else:
+        times, resolution = [_format_seconds(b) for b in bounds], "1 ns"
+        distinct = [float(t) for t in times]
+    for i, (a, b) in enumerate(zip(distinct[:-1], distinct[1:], strict=True)):
+        if b <= a:
+            raise InputError(
+                f"cannot write phone {i} ({utterance.phones[i]!r}, {bounds[i + 1] - bounds[i]:.3g} s) "
+                f"as {suffix}: it is shorter than the format's {resolution} resolution"
+            )
+    return times
 
 
 def _output_symbol(alphabet):
@@ -335,8 +441,15 @@ def write_timings(utterance, path, *, alphabet="arpabet"):
     Raises
     ------
     InputError
-        For an unknown suffix.
+        For an unknown suffix, a phone shorter than the format's resolution
+        (1 ns; 100 ns for ``.lab``) or times beyond :data:`MAX_DURATION_S`.
+
+    Notes
+    -----
+    Times are written in seconds rounded to 1 ns (``.lab``: whole 100 ns
+    units), as the shortest decimal that reads back to the rounded value.
     """
     suffix = _suffix(path, _WRITERS, "write")
     symbol = _output_symbol(alphabet)
-    write_text_atomic(path, _WRITERS[suffix](utterance, symbol))
+    times = _file_times(utterance, suffix)
+    write_text_atomic(path, _WRITERS[suffix](utterance, times, symbol))
