@@ -74,3 +74,28 @@ def test_too_little_data():
         model.project(np.zeros((6, 2)))
     with pytest.raises(InputError, match="params have 1 components"):
         model.reconstruct(np.zeros(1)) if model.n_components != 1 else model.reconstruct(np.zeros(2))
+
+
+def test_modes_picture_keeps_legend_and_labels_off_the_data(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from imagehead.display import _modes_figure, plot_modes
+
+    v = load_visemes()
+    model = shape_model(v)
+    fig = _modes_figure(model, v, n_modes=4)
+    try:
+        *modes, bars = fig.axes
+        assert len(modes) == 8
+        legend = bars.get_legend()
+        assert [t.get_text() for t in legend.get_texts()] == ["cumulative", "component"]
+        box = legend.get_window_extent()
+        assert not any(box.overlaps(ax.get_window_extent()) for ax in fig.axes)
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1
+        # The bar chart's axis label stands clear of the mode panels beside it.
+        label = bars.yaxis.label.get_window_extent()
+        assert not any(label.overlaps(ax.get_window_extent()) for ax in modes)
+    finally:
+        plt.close(fig)
+    plot_modes(model, v, tmp_path / "modes.png")
+    assert (tmp_path / "modes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

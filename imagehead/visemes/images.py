@@ -1,4 +1,11 @@
-"""Image files through OpenImageIO: PNG, JPEG, TIFF, EXR, 8-, 16-bit and float."""
+"""Image files through OpenImageIO: PNG, JPEG, TIFF, EXR, 8-, 16-bit and float.
+
+Pixel values follow one contract in both directions: ``uint8`` arrays hold
+0-255, ``uint16`` arrays 0-65535 and float arrays 0-1. :func:`read_image`
+always returns float32 in [0, 1] (EXR values as stored); :func:`write_image`
+scales whatever it is given to the file's range, so a ``uint8`` frame written
+to EXR holds 0-1 like any other EXR.
+"""
 
 from pathlib import Path
 
@@ -7,7 +14,17 @@ import numpy as np
 from .._io import atomic_path
 from ..errors import InputError
 
-__all__ = ["read_image", "image_size", "image_bits", "write_image"]
+__all__ = ["MAX_IMAGE_PIXELS", "read_image", "image_size", "image_bits", "write_image"]
+
+#: Largest image :func:`read_image` decodes, in pixels (width x height): 8192 x 8192,
+#: 67 megapixels. Read as float32 RGB that is 768 MiB for one image (a viseme set
+#: holds a dozen), already far beyond any video frame (8K UHD is 33 megapixels);
+#: a 16k x 16k image (3 GiB as float32 RGB) is refused from its header before
+#: any pixel is read.
+MAX_IMAGE_PIXELS = 8192 * 8192
+
+# Full scale of each integer type a caller may pass or a file may hold.
+_FULL_SCALE = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 
 def _oiio():
@@ -16,15 +33,41 @@ def _oiio():
     return OpenImageIO
 
 
+def _one_line(message):
+    """Join OpenImageIO's multi-line error text into one line, repeats dropped."""
+    parts = []
+    for line in message.splitlines():
+        line = line.strip()
+        if line and not any(line in part for part in parts):
+            parts.append(line)
+    return "; ".join(parts)
+
+
+def _reason(message, *, default):
+    """Say in one line why OpenImageIO could not read a file; `default` when it gave no reason."""
+    message = _one_line(message)
+    if not message:
+        return f"{default} (OpenImageIO gave no reason)"
+    if "end of file" in message.lower() or "premature end" in message.lower():
+        return f"the file is truncated ({message})"
+    return f"{default} ({message})"
+
+
 def _open(path):
     """Open an image file for reading with OpenImageIO, or raise InputError."""
     oiio = _oiio()
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"image {str(path)!r} is a directory, not an image file")
     if not path.is_file():
         raise InputError(f"image {str(path)!r} does not exist")
-    image = oiio.ImageInput.open(str(path))
+    # Colour as stored: OpenImageIO would otherwise multiply it by alpha.
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    image = oiio.ImageInput.open(str(path), config)
     if image is None:
-        raise InputError(f"cannot read image {str(path)!r}: {oiio.geterror().strip() or 'unknown format'}")
+        reason = _reason(oiio.geterror(), default="not an image file OpenImageIO can read, or corrupt")
+        raise InputError(f"cannot read image {str(path)!r}: {reason}")
     return image
 
 
@@ -34,7 +77,7 @@ def image_size(path):
     Raises
     ------
     InputError
-        If the file is missing or not an image OpenImageIO can read.
+        If the path is missing, a directory, or not an image OpenImageIO can read.
     """
     image = _open(path)
     spec = image.spec()
@@ -54,18 +97,37 @@ def read_image(path):
     """Read an image as float32 RGB in [0, 1] (EXR values as stored).
 
     Grey images are repeated to three channels; alpha is dropped (a viseme
-    image is a whole frame).
+    image is a whole frame). Only the first three channels are decoded.
 
     Returns
     -------
     image : (H, W, 3) float32 ndarray
+
+    Raises
+    ------
+    InputError
+        If the path is missing, a directory, not an image, truncated or
+        corrupt, or larger than :data:`MAX_IMAGE_PIXELS` (checked from the
+        header, before any pixel is read).
     """
     oiio = _oiio()
     image = _open(path)
-    pixels = image.read_image(oiio.FLOAT)
-    image.close()
-    if pixels is None:
-        raise InputError(f"cannot decode image {str(path)!r}: {oiio.geterror().strip()}")
+    try:
+        spec = image.spec()
+        if spec.width * spec.height > MAX_IMAGE_PIXELS:
+            raise InputError(
+                f"image {str(path)!r} is {spec.width}x{spec.height} "
+                f"({spec.width * spec.height / 1e6:.0f} megapixels), more than the limit of "
+                f"{MAX_IMAGE_PIXELS / 1e6:.0f} megapixels (MAX_IMAGE_PIXELS = {MAX_IMAGE_PIXELS}); "
+                "scale it down"
+            )
+        channels = min(3, spec.nchannels)
+        pixels = image.read_image(0, 0, 0, channels, oiio.FLOAT)
+        if pixels is None:
+            reason = _reason(image.geterror() or oiio.geterror(), default="truncated or unreadable")
+            raise InputError(f"cannot read the pixels of image {str(path)!r}: {reason}")
+    finally:
+        image.close()
     pixels = np.asarray(pixels, dtype=np.float32)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
@@ -74,37 +136,73 @@ def read_image(path):
     return np.ascontiguousarray(pixels[:, :, :3])
 
 
+def _as_unit_float(pixels):
+    """Return `pixels` as float in [0, 1]: integers divided by their type's full scale."""
+    if pixels.dtype in _FULL_SCALE:
+        return pixels.astype(np.float32) / np.float32(_FULL_SCALE[pixels.dtype])
+    return pixels
+
+
 def write_image(path, pixels, *, bits=8):
     """Write an (H, W, C) image atomically; ``.exr`` is half float, others `bits` ints.
+
+    The file is the same, byte for byte, whenever the pixels are: no time
+    stamp is written (OpenImageIO's ``DateTime`` is cleared).
 
     Parameters
     ----------
     path : str or os.PathLike
-    pixels : (H, W, C) ndarray
-        uint8 as is; float in [0, 1] scaled to the integer range.
+    pixels : (H, W[, C]) uint8, uint16 or float ndarray
+        uint8 is 0-255 and uint16 0-65535; float is 0-1. Each is scaled to
+        the file's range: to 0-1 for EXR, to 0-255 or 0-65535 for `bits`
+        integers (float clipped to [0, 1] first; EXR keeps float as given).
     bits : {8, 16}
-        Integer depth for PNG/TIFF (JPEG is always 8).
+        Integer depth for PNG/TIFF (JPEG is always 8); ignored for EXR.
+
+    Raises
+    ------
+    InputError
+        If `pixels` has an unsupported type or shape, `bits` is not 8 or 16,
+        integer files are asked for non-finite values, or the format cannot be
+        written.
     """
     oiio = _oiio()
     path = Path(path)
     pixels = np.asarray(pixels)
+    if bits not in (8, 16):
+        raise InputError(f"bits={bits!r} must be 8 or 16")
+    if pixels.dtype not in _FULL_SCALE and pixels.dtype.kind != "f":
+        raise InputError(f"image {str(path)!r}: pixels of type {pixels.dtype} cannot be written; "
+                         "give uint8 (0-255), uint16 (0-65535) or float (0-1)")
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
+    if pixels.ndim != 3 or not 1 <= pixels.shape[2] <= 4 or 0 in pixels.shape:
+        raise InputError(f"image {str(path)!r}: pixels have shape {pixels.shape}, expected (H, W) or (H, W, C) "
+                         "with 1 to 4 channels")
     if path.suffix.lower() == ".exr":
-        data, fmt = pixels.astype(np.float32), oiio.HALF
-    elif pixels.dtype == np.uint8 and bits == 8:
-        data, fmt = pixels, oiio.UINT8
+        data, fmt = _as_unit_float(pixels).astype(np.float32), oiio.HALF
     else:
-        scale = 255.0 if bits == 8 else 65535.0
-        data = np.round(np.clip(pixels.astype(np.float64), 0.0, 1.0) * scale)
-        data, fmt = data.astype(np.uint8 if bits == 8 else np.uint16), (oiio.UINT8 if bits == 8 else oiio.UINT16)
+        dtype = np.uint8 if bits == 8 else np.uint16
+        if pixels.dtype == dtype:
+            data = np.ascontiguousarray(pixels)
+        else:
+            unit = _as_unit_float(pixels)
+            if not np.all(np.isfinite(unit)):
+                raise InputError(f"image {str(path)!r}: pixels hold NaN or infinity, which a {bits}-bit "
+                                 f"{path.suffix or 'integer'} file cannot store")
+            data = np.round(np.clip(unit.astype(np.float64), 0.0, 1.0) * _FULL_SCALE[np.dtype(dtype)]).astype(dtype)
+        fmt = oiio.UINT8 if bits == 8 else oiio.UINT16
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(path))
         if out is None:
-            raise InputError(f"cannot write images as {path.suffix!r}: {oiio.geterror().strip()}")
+            raise InputError(f"cannot write images as {path.suffix!r}: {_one_line(oiio.geterror())}")
         spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], fmt)
+        # Without this, EXR and TIFF writers stamp the current time in the header.
+        spec.attribute("DateTime", "")
+        # Colour as given: OpenImageIO would otherwise divide it by alpha for PNG.
+        spec.attribute("oiio:UnassociatedAlpha", 1)
         if not out.open(str(tmp), spec) or not out.write_image(data):
-            message = out.geterror()
+            message = _one_line(out.geterror()) or "OpenImageIO gave no reason"
             out.close()
             raise InputError(f"cannot write image {str(path)!r}: {message}")
         out.close()
