@@ -89,11 +89,18 @@ def load_mesh_visemes(path=None):
     Targets are named by viseme: the default set's labels (rest, bilabial,
     ...) or the Oculus names (viseme_sil, viseme_PP, ...).
 
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        A GLB file, or ``"sample"`` / None for the bundled sample head.
+
     Raises
     ------
     InputError
-        For an empty mesh, targets whose vertex count differs, unknown
-        viseme names (listed), no rest viseme, or no vertex that moves.
+        For any file :func:`~imagehead.mesh.gltf.read_glb` refuses (missing,
+        truncated, not GLB, out-of-range accessors, NaN positions, sizes over
+        its limits ...), and for no morph targets, viseme names that are
+        unknown (listed) or repeated, no rest viseme, or no vertex that moves.
     """
     path = Path(path) if path is not None and str(path) != "sample" else sample_head_path()
     data = read_glb(path)
@@ -104,6 +111,9 @@ def load_mesh_visemes(path=None):
         labels, map_name = tuple(n[len("viseme_"):] for n in names), "oculus"
     else:
         labels, map_name = tuple(names), "default"
+    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    if duplicates:
+        raise InputError(f"{str(path)!r}: morph targets named {duplicates} more than once; name each viseme once")
     unknown = [label for label in labels if label not in VISEME_SETS[map_name]]
     if unknown:
         raise InputError(f"{str(path)!r}: unknown viseme names {unknown}; known: "
