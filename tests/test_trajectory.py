@@ -180,7 +180,7 @@ def test_tracks_at_any_fps(spoken):
         assert np.allclose(track.times, np.arange(len(track)) / fps)
         assert track.times[-1] < spoken.bounds[-1] <= track.times[-1] + 1 / fps + 1e-9
         assert track.geometry().shape == (len(track), len(v.names), 2)
-    with pytest.raises(InputError, match="fps=0 must be a number from 1 to 1000"):
+    with pytest.raises(InputError, match=r"fps=0 \(--fps\) must be a number from 1 to 1000"):
         frame_times(0.0, 1.0, 0)
     with pytest.raises(InputError, match="must be a number from 1 to 1000"):
         animate(spoken, v, fps=-5)

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import click
 
+from ..render import check_not_input
 from ..speech import TIMING_SUFFIXES, is_timing_path, utterance_from_audio, write_audio, write_timings
 from ._common import load_utterance, reports_errors, speech_options
 
@@ -29,6 +30,7 @@ def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav, f
         raise click.UsageError(f"-o {output!r}: the suffix must be one of {', '.join(TIMING_SUFFIXES)}")
     if wav is not None and Path(wav).suffix.lower() not in (".wav", ".flac", ".ogg"):
         raise click.UsageError(f"--wav {wav!r}: the suffix must be .wav, .flac or .ogg")
+    check_not_input([output, wav], [source, audio])
     if force and (audio is None or (source is not None and is_timing_path(source))):
         raise click.UsageError("--force only applies to aligning --audio to its --text")
     if force and source is None and text is not None:

@@ -97,8 +97,15 @@ def register_sink(sink_type):
     return sink_type
 
 
+def _is_dir(path):
+    try:
+        return Path(path).is_dir()
+    except OSError:  # a name too long to look up is no directory
+        return False
+
+
 def _is_sequence(text):
-    return text.endswith(("/", os.sep)) or Path(text).is_dir() or not Path(text).suffix
+    return text.endswith(("/", os.sep)) or _is_dir(text) or not Path(text).suffix
 
 
 def sink_type_for(path, mode="image"):
@@ -202,8 +209,8 @@ def check_output(path, mode="image", inputs=()):
         except (TypeError, ValueError):
             raise InputError(f"numbered files {text!r}: the name holds a '%' that is not the frame number; "
                              "write a literal % as %%") from None
-    if sink.sequence and _is_sequence(text) and Path(text.rstrip("/" + os.sep)).exists() and not Path(
-            text.rstrip("/" + os.sep)).is_dir():
+    if sink.sequence and _is_sequence(text) and os.path.lexists(text.rstrip("/" + os.sep)) and not _is_dir(
+            text.rstrip("/" + os.sep)):
         raise InputError(f"cannot write frames into {text!r}: it is a file, not a directory")
     check_not_input(sink.outputs(text), inputs)
     if sink.sequence:

@@ -127,7 +127,7 @@ def frame_times(start, end, fps):
     """
     if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not (
             MIN_FPS <= fps <= MAX_FPS):
-        raise InputError(f"fps={fps!r} must be a number from {MIN_FPS:g} to {MAX_FPS:g}")
+        raise InputError(f"fps={fps!r} (--fps) must be a number from {MIN_FPS:g} to {MAX_FPS:g}")
     if not (np.isfinite(start) and np.isfinite(end)) or (end - start) * fps > MAX_FRAMES:
         raise InputError(f"{start:g}-{end:g} s at {fps:g} fps would be more than {MAX_FRAMES:,} frames "
                          f"(a day at 25 fps), the most one track holds; split the utterance")
