@@ -7,8 +7,19 @@ from hypothesis import strategies as st
 import imagehead
 from imagehead import InputError, Utterance
 from imagehead.cli import main
-from imagehead.trajectory import Targets, make_targets, synthesize_track
-from imagehead.trajectory.constrained import InfeasibleError, constrained, evaluate, solve_component, spline_basis
+from imagehead.trajectory import Targets, frame_times, make_targets, synthesize_track
+from imagehead.trajectory.constrained import (
+    RELAX_MARGIN,
+    InfeasibleError,
+    constrained,
+    evaluate,
+    frame_span,
+    gamma_for,
+    least_gamma,
+    solve_component,
+    spline_basis,
+    visible_ranges,
+)
 
 
 def solve(times, values, weights, gamma, **kw):
@@ -71,11 +82,11 @@ def test_with_gamma_large_the_trajectory_interpolates():
         assert np.allclose(s([times[0], times[-1]], 2), 0, atol=1e-6)
 
 
-def test_ranges_and_extra_constraints_hold():
+def test_ranges_and_constraints_hold():
     times, values = THREE
     s = solve(times, values, [1] * 5, 2.0, lower=[np.nan, -110, 40, np.nan, np.nan], upper=[np.nan, -90, 200, np.nan, np.nan])
     assert -110 - 1e-6 <= s(25)[0] <= -90 + 1e-6 and s(50)[0] >= 40 - 1e-6
-    held = solve(times, values, [1] * 5, 5.0, extra=[(60, 0, 33.0), (60, 1, 0.0)])
+    held = solve(times, values, [1] * 5, 5.0, constraints=[(60, 0, 33.0), (60, 1, 0.0)])
     assert held(60)[0] == pytest.approx(33.0, abs=1e-6) and held(60, 1)[0] == pytest.approx(0.0, abs=1e-6)
 
 
@@ -126,16 +137,26 @@ def test_plain_dominance_misses_a_bilabial(bilabial_sentence):
 
 def test_infeasible_ranges_are_reported_or_relaxed(bilabial_sentence):
     v = imagehead.load_visemes()
-    with pytest.raises(InfeasibleError, match=r"gamma=.* is too strict for the ranges of '\w+' at [\d.]+ s"):
-        imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0)
-    track = imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0, relax=True, fps=50)
+    with pytest.raises(InfeasibleError, match=r"gamma=50 is too strict for the ranges of '\w+' at [\d.]+ s.*"
+                                              r"they need gamma >= [\d.e+]+, x[\d.e+]+"):
+        imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0, relax=False)
+    track = imagehead.animate(bilabial_sentence, v, engine="constrained", gamma=50.0, fps=50)  # relaxes by default
     assert np.all(track.relaxed > 1)
-    # With gamma raised as reported, every range holds at its target time.
+    # Raised just enough: 2% less fails, the reported factor itself needs no more.
     targets = track.targets
-    s, relaxed = constrained(targets.times, targets, gamma=50.0, relax=True)
-    assert np.allclose(relaxed, track.relaxed)
+    for c in range(targets.params.shape[1]):
+        bound = np.full(targets.params.shape[1], 1e9)
+        bound[c] = 50.0 * track.relaxed[c] / (1 + 2 * RELAX_MARGIN)
+        with pytest.raises(InfeasibleError, match=f"component {c + 1}: gamma="):
+            constrained(track.times, targets, gamma=bound, relax=False)
+        bound[c] = 50.0 * track.relaxed[c]
+        _, relaxed = constrained(track.times, targets, gamma=bound, relax=False)
+        assert np.all(relaxed == 1)
+    # With gamma raised as reported, every range holds at its target time.
+    s, relaxed = constrained(targets.times, targets, gamma=50.0)
     tolerance = 1e-5 * (1 + np.abs(targets.params[1:-1]))
     assert np.all(s[1:-1] >= targets.lower[1:-1] - tolerance) and np.all(s[1:-1] <= targets.upper[1:-1] + tolerance)
+    assert np.all(relaxed > 1)
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
@@ -182,9 +203,127 @@ def test_cli_constrained_engine(tmp_path):
     assert result.exit_code == 0, result.output
     result = CliRunner().invoke(main, ["say", "bob", "--engine", "constrained", "-o", str(tmp_path / "c.json")])
     assert result.exit_code == 0, result.output
+    # The README's example, which failed when relaxing was opt-in.
+    result = CliRunner().invoke(main, ["say", "bob bought a map", "--engine", "constrained", "--articulation", "0.3",
+                                       "-o", str(tmp_path / "readme.json")])
+    assert result.exit_code == 0, result.output
     result = CliRunner().invoke(main, ["say", "bob", "--engine", "constrained", "--articulation", "2",
                                        "-o", str(tmp_path / "x.json")])
     assert result.exit_code == 2 and "--articulation" in result.output
+
+
+# About 29 s and 100 bilabials: long enough that the ends, the relaxing and the
+# closures all show, short enough to solve in a fraction of a second.
+LONG = " ".join(["Pick up the map. Bob will bring a box of plums, maybe. My mum made the pumpkin pie."] * 5)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    v = imagehead.load_visemes()
+    return v, imagehead.shape_model(v)
+
+
+@pytest.fixture(scope="module")
+def long_bilabial():
+    return imagehead.utterance_from_text(LONG)
+
+
+@pytest.mark.parametrize("articulation", [0.0, 0.3, 0.5, 1.0])
+def test_any_articulation_renders_any_sentence(sample, long_bilabial, articulation):
+    v, model = sample
+    # The README's example, exactly as a user calls it.
+    track = imagehead.animate(imagehead.utterance_from_text("bob bought a map"), engine="constrained",
+                              articulation=articulation)
+    assert np.all(track.relaxed >= 1)
+    for u in (imagehead.utterance_from_text("m"), imagehead.utterance_from_text("Peter Piper picked a peck."),
+              imagehead.utterance_from_text("The quick brown fox jumps over the lazy dog."), long_bilabial):
+        track = imagehead.animate(u, v, model=model, engine="constrained", articulation=articulation)
+        assert track.relaxed.shape == (model.n_components,) and np.all(track.relaxed >= 1)
+        assert np.all(np.isfinite(track.params))
+    assert long_bilabial.bounds[-1] > 25
+
+
+@pytest.mark.parametrize("articulation", [0.0, 0.5, 1.0])
+def test_every_bilabial_closes_and_the_track_ends_at_rest(sample, long_bilabial, articulation):
+    v, model = sample
+    upper, lower = v.names.index("upper_inner_mid"), v.names.index("lower_inner_mid")
+    bilabial = v.points[v.labels.index(v.phone_map["b"])]
+    closed = bilabial[lower, 1] - bilabial[upper, 1]  # the set's own closed lips (1.5 px on the sample face)
+    track = imagehead.animate(long_bilabial, v, model=model, engine="constrained", articulation=articulation)
+    gap = (lambda g: g[:, lower, 1] - g[:, upper, 1])(track.geometry())
+    still_open, n = [], 0
+    for phone, start, end in long_bilabial:
+        if phone in ("p", "b", "m"):
+            n += 1
+            inside = (track.times >= start) & (track.times <= end)
+            shown = gap[inside] if inside.any() else gap[[np.argmin(np.abs(track.times - 0.5 * (start + end)))]]
+            if shown.min() > closed + 1.0:
+                still_open.append(f"{phone} at {start:.2f} s: {shown.min() - closed:.1f} px open")
+    assert n >= 90 and not still_open, still_open
+    # Table 5.1 at the last frame, which comes before the utterance's end.
+    rest = model.reconstruct(track.targets.params[[0, -1]])
+    assert track.times[-1] < track.targets.end - 1e-3
+    assert np.abs(track.geometry([-1])[0] - rest[1]).max() <= 0.5
+    assert np.abs(track.geometry([0])[0] - rest[0]).max() <= 0.5
+
+
+def one_component(times, values, half_widths, alpha):
+    col = lambda a: np.array(a, float)[:, None]  # noqa: E731
+    values, half_widths = col(values), col(half_widths)
+    return Targets(times=np.array(times, float), params=values, labels=("x",) * len(times),
+                   phones=("sil",) + ("aa",) * (len(times) - 2) + ("sil",), alpha=col(alpha),
+                   theta_back=col([1] * len(times)), theta_fwd=col([1] * len(times)), c=col([2] * len(times)),
+                   start=float(times[0]), end=float(times[-1]), lower=values - half_widths, upper=values + half_widths)
+
+
+def test_a_range_met_between_two_frames_is_met_at_the_frame_too():
+    # A closure at 0.105 s, between frames 0.08 and 0.12 (25 fps): it must show at 0.12.
+    targets = one_component([0, 0.045, 0.105, 0.165, 0.3], [0, 10, -10, 10, 0], [0, 5, 0.1, 5, 0], [1, 0.5, 1, 0.5, 1])
+    times = frame_times(0.0, 0.3, 25)
+    s, relaxed = constrained(times, targets, gamma=1e5)
+    assert relaxed[0] == 1 and -10.1 - 1e-6 <= s[times.tolist().index(0.12), 0] <= -9.9 + 1e-6
+    # The end holds at the last frame (0.28 s), not only at the utterance's end (0.3 s).
+    assert times[-1] == pytest.approx(0.28) and abs(s[-1, 0]) < 1e-6
+
+
+def test_frame_span_and_visible_ranges():
+    span, index = frame_span(np.arange(0, 0.2, 0.04), np.array([0, 0.05, 0.0995, 0.16, 0.1605, 0.2]))
+    assert np.allclose(span, [0, 0.05, 0.0995, 0.16]) and index.tolist() == [0, 1, 2, 5]
+    times = np.arange(0, 0.201, 0.04)
+    at, owner = visible_ranges(np.array([0, 0.05, 0.055, 0.13, 0.19, 0.2]), times, np.array([1, 0.5, 1, 0.3, 1, 1]))
+    # 0.05 and 0.055 share the frame at 0.04: the more dominant takes it; 0.19 is shown only at rest (0.2).
+    assert sorted(zip(owner.tolist(), np.round(at, 3).tolist(), strict=True)) == [(2, 0.04), (2, 0.055), (3, 0.12), (3, 0.13)]
+
+
+def test_least_gamma_is_the_least_that_meets_the_ranges():
+    times, values = THREE
+    kw = dict(lower=[np.nan, -101, 99, -101, np.nan], upper=[np.nan, -99, 101, -99, np.nan])
+    least = least_gamma(np.array(times, float), np.array(values, float), np.ones(5), **kw)
+    assert 0 < least < 10
+    assert solve_component(np.array(times, float), np.array(values, float), np.ones(5), gamma=least * 1.01, **kw)[1] \
+        is not None
+    assert solve_component(np.array(times, float), np.array(values, float), np.ones(5), gamma=least * 0.99, **kw)[1] \
+        is None
+
+
+def test_constraints_hold_and_are_checked(bilabial_sentence, sample):
+    v, model = sample
+    targets = make_targets(bilabial_sentence, v, model)
+    times = frame_times(targets.start, targets.end, 25)
+    k = targets.params.shape[1]
+    gamma = gamma_for(model.variances, 0.5)
+    s, _ = constrained(times, targets, gamma=gamma, constraints={1: [(1.0, 0, 5.0), (targets.end, 0, 0.0)]})
+    assert s[times.tolist().index(1.0), 1] == pytest.approx(5.0, abs=1e-6)  # the last is after the last frame: dropped
+    for bad, message in [({k: [(1.0, 0, 5.0)]}, f"component {k} must be an index from 0 to {k - 1}"),
+                         ({0: [(1.0, 3, 5.0)]}, "derivative=3 must be 0, 1 or 2"),
+                         ({0: [(1.0, 0)]}, r"\(1.0, 0\) must be \(time, derivative, value\)"),
+                         ({0: [(99.0, 0, 1.0)]}, "time 99 s is outside the utterance"),
+                         ({0: [(1.0, 0, np.nan)]}, "must hold finite numbers"),
+                         ([(1.0, 0, 5.0)], "constraints must be a dict")]:
+        with pytest.raises(InputError, match=message):
+            constrained(times, targets, gamma=gamma, constraints=bad)
+    with pytest.raises(InputError, match="one number or one per shape component"):
+        constrained(times, targets, gamma=np.ones(k + 1))
 
 
 def test_an_empty_utterance_is_rejected():

@@ -231,7 +231,7 @@ def check_not_input(outputs, inputs):
     """
     for output in outputs:
         for source in inputs:
-            if source is None or not Path(source).exists() or not Path(output).exists():
+            if source is None or output is None or not Path(source).exists() or not Path(output).exists():
                 continue
             if _same_file(output, source):
                 raise InputError(f"the output {str(output)!r} is the input {str(source)!r}; "
