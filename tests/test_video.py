@@ -1,6 +1,7 @@
 import json
 import re
 import subprocess
+import warnings
 
 import imageio_ffmpeg
 import numpy as np
@@ -10,6 +11,7 @@ from click.testing import CliRunner
 import imagehead
 from imagehead import InputError
 from imagehead.cli import main
+from imagehead.render import FoldWarning
 from imagehead.visemes import read_image
 
 SENTENCE = "the time is now quarter to ten in the morning"
@@ -44,7 +46,9 @@ def psnr(a, b):
 @pytest.fixture(scope="module")
 def say_video(tmp_path_factory):
     out = tmp_path_factory.mktemp("say") / "t.mp4"
-    summary = imagehead.say(SENTENCE, out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FoldWarning)  # folds on the sample face: issue 12
+        summary = imagehead.say(SENTENCE, out)
     return out, summary
 
 
@@ -68,6 +72,7 @@ def mouth_box(v):
     return slice(int(y0), int(y1)), slice(int(x0), int(x1))
 
 
+@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_the_mouth_moves_closes_on_bilabials_and_rests_in_pauses(tmp_path):
     v = imagehead.load_visemes()
     u = imagehead.utterance_from_text("Bob bought a map. Maybe.")
@@ -91,6 +96,7 @@ def test_the_mouth_moves_closes_on_bilabials_and_rests_in_pauses(tmp_path):
         assert psnr(middle[rows, cols], rest[rows, cols]) > 32
 
 
+@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
     # Phone centres on frame times (25 fps): aa at 0.40 s (frame 10), uw at 0.88 s (frame 22).
     timings = tmp_path / "t.lab"
@@ -115,6 +121,7 @@ def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
         assert psnr(decoded[frame][face] @ luma, expected @ luma) >= 40, label
 
 
+@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_frames_are_deterministic(tmp_path):
     first, second = tmp_path / "a", tmp_path / "b"
     u = imagehead.utterance_from_text("hello bob")
@@ -148,6 +155,7 @@ def test_other_sinks(tmp_path):
     assert header[:3] == ["frame", "time", "b1"] and "chin_y" in header
 
 
+@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_any_fps_and_size(tmp_path):
     out = tmp_path / "f.mp4"
     summary = imagehead.say("hello", out, fps=30, size=200)
