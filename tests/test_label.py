@@ -35,13 +35,18 @@ def server(face):
     srv.server_close()
 
 
-def request(srv, method, path, body=None, headers=None, host=None):
+def session(srv):
+    """The Cookie header of the page opened with the printed address."""
+    return {"Cookie": f"{srv.cookie_name}={srv.token}"}
+
+
+def request(srv, method, path, body=None, headers=None, host=None, cookie=True):
     connection = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=10)
     # http.client would send Host itself; put the one the test wants.
     connection.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
     connection.putheader("Host", host or f"127.0.0.1:{srv.port}")
     data = json.dumps(body).encode() if body is not None else b""
-    for key, value in (headers or {}).items():
+    for key, value in {**(session(srv) if cookie else {}), **(headers or {})}.items():
         connection.putheader(key, value)
     connection.putheader("Content-Length", str(len(data)))
     connection.endheaders(data)
@@ -53,8 +58,8 @@ def request(srv, method, path, body=None, headers=None, host=None):
 
 
 def test_page_and_set_are_served(server):
-    status, page = request(server, "GET", "/")
-    assert status == 200 and server.token.encode() in page
+    status, page = request(server, "GET", "/", cookie=False)
+    assert status == 200 and b"/api/save" in page and server.token.encode() not in page
     status, body = request(server, "GET", "/api/set")
     data = json.loads(body)
     assert status == 200 and data["manifest"]["visemes"][0]["label"] == "rest"
@@ -91,10 +96,13 @@ def test_foreign_hosts_origins_and_missing_tokens_are_refused(server, face):
     assert request(server, "GET", "/", host="evil.example:80")[0] == 403
     assert request(server, "GET", "/api/set", host=f"attacker.test:{server.port}")[0] == 403
     assert request(server, "GET", "/api/set", headers={"Origin": "http://evil.example"})[0] == 403
-    token = {"X-Imagehead-Token": server.token, "Content-Type": "application/json"}
-    assert request(server, "POST", "/api/save", manifest, headers={**token, "Origin": "http://evil.example"})[0] == 403
-    assert request(server, "POST", "/api/save", manifest, headers={"Content-Type": "application/json"})[0] == 403
-    assert request(server, "POST", "/api/save", manifest, headers={**token, "X-Imagehead-Token": "guess"})[0] == 403
+    assert request(server, "GET", "/api/set", headers={"Sec-Fetch-Site": "same-site"})[0] == 403
+    json_type = {"Content-Type": "application/json"}
+    assert request(server, "POST", "/api/save", manifest, headers={**json_type, "Origin": "http://evil.example"})[0] \
+        == 403
+    assert request(server, "POST", "/api/save", manifest, headers=json_type, cookie=False)[0] == 403
+    wrong = {"Cookie": f"{server.cookie_name}=guess"}
+    assert request(server, "POST", "/api/save", manifest, headers={**json_type, **wrong}, cookie=False)[0] == 403
     assert (face / "visemes.json").read_bytes() == before
 
 
@@ -102,7 +110,7 @@ def test_saves_are_atomic_keep_a_backup_and_load(server, face):
     manifest = json.loads((face / "visemes.json").read_text())
     original = json.loads((face / "visemes.json").read_text())
     manifest["visemes"][9]["points"][40] = [250.5, 410.25]
-    headers = {"X-Imagehead-Token": server.token, "Origin": f"http://127.0.0.1:{server.port}"}
+    headers = {"Origin": f"http://127.0.0.1:{server.port}"}
     status, body = request(server, "POST", "/api/save", manifest, headers=headers)
     assert status == 200 and json.loads(body)["saved"]
     saved = imagehead.load_visemes(face)
@@ -111,6 +119,7 @@ def test_saves_are_atomic_keep_a_backup_and_load(server, face):
     assert not list(face.glob(".*part*"))
     status, body = request(server, "POST", "/api/save", {"nonsense": 1}, headers=headers)
     assert status == 400 and imagehead.load_visemes(face).geometry("open")[40][0] == 250.5
+    assert "schema: must be 'imagehead.visemes'" in json.loads(body)["problems"][0]
 
 
 def test_checks_find_what_a_labeller_gets_wrong(face):
@@ -124,7 +133,9 @@ def test_checks_find_what_a_labeller_gets_wrong(face):
         rounded[names.index("upper_outer_r1")], rounded[names.index("upper_outer_l1")]  # the contour folds
     report = check_manifest(face, data)
     messages = [f"{p['viseme']}: {p['message']}" for p in report["problems"]]
-    assert any("open: chin is outside the image" in m for m in messages)
+    assert any(re.search(r"^open: visemes\[9\]\.points\[26\]: landmark 'chin' at \(700, 450\) is outside the "
+                         r"512x512 image$", m) for m in messages)
+    assert not report["loads"] and report["variance"] == []
     assert any("open: inner lip crosses the outer lip at upper_inner_mid" in m for m in messages)
     assert any("rounded: the outer lip contour folds" in m for m in messages)
 
@@ -134,10 +145,12 @@ def test_killing_the_server_during_saves_leaves_a_manifest_that_loads(face):
                                stderr=subprocess.PIPE, text=True)
     try:
         line = process.stderr.readline()
-        port = int(re.search(r"127\.0\.0\.1:(\d+)", line).group(1))
+        port, one_time = re.search(r"http://127\.0\.0\.1:(\d+)(/\?t=\S+)", line).groups()
         page = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-        page.request("GET", "/")
-        token = re.search(rb'const TOKEN = "([^"]+)"', page.getresponse().read()).group(1).decode()
+        page.request("GET", one_time)
+        reply = page.getresponse()
+        reply.read()
+        cookie = reply.getheader("Set-Cookie").split(";")[0]
         page.close()
         manifest = json.loads((face / "visemes.json").read_text())
         body = json.dumps(manifest).encode()
@@ -147,7 +160,7 @@ def test_killing_the_server_during_saves_leaves_a_manifest_that_loads(face):
             manifest["visemes"][9]["points"][40][0] = 250 + count % 7
             body = json.dumps(manifest).encode()
             connection = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-            connection.request("POST", "/api/save", body, {"X-Imagehead-Token": token})
+            connection.request("POST", "/api/save", body, {"Cookie": cookie})
             if count == 5:
                 process.send_signal(signal.SIGKILL)  # in the middle of the stream of saves
             try:
@@ -183,12 +196,16 @@ def test_a_new_set_from_photographs(tmp_path):
 @pytest.mark.parametrize(("args", "message"), [
     (["label", "{tmp}/missing", "--no-browser"], "does not exist"),
     (["label", "{tmp}/empty", "--no-browser"], "has no visemes.json"),
-    (["label", "{tmp}/new", "--new", "--images", "{tmp}/notes.txt", "--images", "{tmp}/notes.txt"], "is not an image"),
+    (["label", "{tmp}/new", "--new", "--images", "{tmp}/notes.txt", "--images", "{tmp}/other.txt"], "is not an image"),
+    (["label", "{tmp}/new", "--new", "--images", "{tmp}/nothing*.png"], "matches no file"),
+    (["label", "{tmp}/notes.txt", "--new", "--images", "{tmp}/notes.txt"], "is a file; give the set's directory first"),
+    (["label", "{tmp}/empty", "{tmp}/notes.txt"], "images go after --images"),
     (["label", "{tmp}/newer", "--no-browser"], "schema version 9 is newer"),
 ])
 def test_label_bad_input(tmp_path, args, message):
     (tmp_path / "empty").mkdir()
     (tmp_path / "notes.txt").write_text("hello")
+    (tmp_path / "other.txt").write_text("hello")
     (tmp_path / "newer").mkdir()
     (tmp_path / "newer" / "visemes.json").write_text(json.dumps({"schema": "imagehead.visemes", "version": 9}))
     result = CliRunner().invoke(main, [a.format(tmp=tmp_path) for a in args])
@@ -247,3 +264,72 @@ def test_drag_undo_save_reload_in_a_real_browser(server, face, tmp_path):
             page.screenshot(path=str(tmp_path / "label.png"))
         finally:
             browser.close()
+
+
+@pytest.fixture
+def no_serve(monkeypatch):
+    """Run `imagehead label` up to the point where it would serve; record the directory."""
+    served = []
+    monkeypatch.setattr("imagehead.label.serve", lambda root, **options: served.append(root))
+    return served
+
+
+@pytest.fixture
+def photos(tmp_path):
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for label in ("rest", "open", "rounded"):
+        shutil.copyfile(sample_visemes_path() / f"{label}.png", folder / f"{label}.png")
+    return folder
+
+
+@pytest.mark.parametrize("how", ["quoted glob", "several paths", "repeated option"])
+def test_label_new_takes_a_glob_or_several_paths(tmp_path, photos, no_serve, how):
+    names = ["open.png", "rest.png", "rounded.png"]
+    images = {"quoted glob": ["--images", str(photos / "*.png")],
+              "several paths": ["--images", *(str(photos / n) for n in names)],
+              "repeated option": [a for n in names for a in ("--images", str(photos / n))]}[how]
+    result = CliRunner().invoke(main, ["label", str(tmp_path / "mine"), "--new", *images, "--no-browser"])
+    assert result.exit_code == 0, result.output
+    assert "created" in result.output and "with 3 images" in result.output and "warning" not in result.output
+    assert imagehead.load_visemes(tmp_path / "mine").labels == ("open", "rest", "rounded")
+    assert [str(p) for p in no_serve] == [str(tmp_path / "mine")]
+
+
+def test_label_new_without_a_face_says_where_the_template_went(tmp_path, no_serve):
+    from imagehead.label import NoFaceWarning, new_set
+    from imagehead.visemes import write_image
+
+    for name in ("a", "b"):
+        write_image(tmp_path / f"{name}.png", np.full((256, 256, 3), 0.5))
+    result = CliRunner().invoke(main, ["label", str(tmp_path / "blank"), "--new", "--no-browser",
+                                       "--images", str(tmp_path / "*.png")])
+    assert result.exit_code == 0, result.output
+    warning = [line for line in result.output.splitlines() if "warning" in line]
+    assert warning == ["imagehead label: warning: no face found in a.png, b.png: the template was placed by default "
+                       "(scaled to the whole image); move the points onto the face in the page"]
+    with pytest.warns(NoFaceWarning, match=r"no face found in a\.png, b\.png: the template was placed by default"):
+        new_set(tmp_path / "again", [tmp_path / "a.png", tmp_path / "b.png"])
+    # A face in one photograph places the template on the others as on it, and says so.
+    shutil.copyfile(sample_visemes_path() / "rest.png", tmp_path / "rest.png")
+    write_image(tmp_path / "c.png", np.full((512, 512, 3), 0.5))
+    with pytest.warns(NoFaceWarning, match=r"no face found in c\.png: the template was placed there as on the face "
+                                           r"found in rest\.png"):
+        new_set(tmp_path / "mixed", [tmp_path / "rest.png", tmp_path / "c.png"])
+
+
+def test_new_sets_are_written_with_short_numbers(tmp_path, photos):
+    from imagehead.label import new_set
+
+    text = new_set(tmp_path / "mine", sorted(photos.glob("*.png"))).read_text()
+    assert not re.search(r"\d\.\d{5,}", text) and '{"name": "chin", "group": "jaw", "fixed": false}' in text
+
+
+def test_label_help_shows_its_examples_as_examples():
+    result = CliRunner().invoke(main, ["label", "--help"])
+    assert result.exit_code == 0 and "\\b" not in result.output and "\b" not in result.output
+    lines = result.output.splitlines()
+    examples = lines[lines.index("  Examples:") + 1:lines.index("  Examples:") + 4]
+    assert examples == ["    imagehead label my_face/",
+                        "    imagehead label my_face/ --new --images 'photos/*.jpg'",
+                        "    imagehead label my_face/ --new --images rest.jpg open.jpg bilabial.jpg"]

@@ -156,7 +156,7 @@ def bad_dominance(data):
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    (remove_second_point, r"viseme 'bilabial'.*has 51 points; the landmark list has 52"),
+    (remove_second_point, r"visemes\[1\]\.points: 51 points, the landmarks list has 52 \(viseme 'bilabial'\)"),
     (move_point_outside, r"landmark 'lower_outer_r2' at \(600, 10\) is outside the 512x512 image"),
     (coincide, r"landmarks 'upper_inner_r' and 'inner_corner_r' coincide"),
     (duplicate_label, "duplicate viseme label 'rest'"),
@@ -165,8 +165,8 @@ def bad_dominance(data):
     (newer_schema, r"schema version 99 is newer .* upgrade imagehead"),
     (move_fixed, r"fixed landmark 'nose_tip' moves by 4.00 px"),
     (missing_image, r"image 'nowhere.png' does not exist"),
-    (unknown_phone, "'phones' lists 'zork'"),
-    (bad_dominance, "dominance alpha must be > 0"),
+    (unknown_phone, r"visemes\[1\]\.phones: lists 'zork'"),
+    (bad_dominance, r"visemes\[1\]\.dominance\.alpha: must be > 0, got -1"),
 ])
 def test_loader_says_exactly_what_is_wrong(sample_copy, change, message):
     _, edit = sample_copy

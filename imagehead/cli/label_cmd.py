@@ -1,49 +1,100 @@
 """``imagehead label``: the labelling tool in the browser."""
 
-import json
+import glob
+import os
+import re
+import warnings
 from pathlib import Path
 
 import click
 
 from ..errors import InputError
+from ..visemes import read_manifest
 from ..visemes.vset import SCHEMA_VERSION
-from ._common import reports_errors
+from ._common import quiet, report, reports_errors
+
+_GLOB = re.compile(r"[*?[]")
+
+
+def _expand_images(values):
+    """Return the image paths that `values` name: globs expanded (sorted), each file once.
+
+    A value with ``*``, ``?`` or ``[`` is a glob unless a file of that very
+    name exists (quoted for the shell, the glob reaches imagehead as is).
+
+    Raises
+    ------
+    InputError
+        If a glob matches no file.
+    """
+    paths, seen = [], set()
+    for value in values:
+        value = os.path.expanduser(value)
+        if _GLOB.search(value) and not os.path.exists(value):
+            matches = sorted(glob.glob(value))
+            if not matches:
+                raise InputError(f"--images {value!r} matches no file; check the pattern "
+                                 "(e.g. 'photos/*.jpg')")
+        else:
+            matches = [value]
+        for match in matches:
+            key = os.path.realpath(match)
+            if key not in seen:
+                seen.add(key)
+                paths.append(match)
+    return paths
 
 
 @click.command("label")
-@click.argument("directory", type=click.Path(file_okay=False), metavar="DIR")
+@click.argument("directory", type=click.Path(), metavar="DIR")
+@click.argument("more_images", nargs=-1, metavar="[IMAGE]...")
 @click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True,
               help="Port on 127.0.0.1 (0: any free port).")
 @click.option("--no-browser", is_flag=True, help="Do not open a browser; print the address.")
 @click.option("--new", "create", is_flag=True, help="Start a new set in DIR from --images.")
-@click.option("--images", multiple=True, type=click.Path(dir_okay=False),
-              help="With --new: the photographs, one per viseme (repeat the option, or give a shell glob).")
+@click.option("--images", multiple=True, metavar="PATH|GLOB",
+              help="With --new: the photographs, one per viseme: a quoted glob ('photos/*.jpg'), "
+                   "several paths after the option (an unquoted shell glob), or the option repeated.")
 @reports_errors
-def label(directory, port, no_browser, create, images):
-    r"""Place and check the landmarks of viseme set DIR in the browser.
+def label(directory, more_images, port, no_browser, create, images):
+    """Place and check the landmarks of viseme set DIR in the browser.
+
+    The address printed works once, in one browser: the page it opens keeps
+    the session. Every change is saved in DIR/visemes.json.
 
     \b
     Examples:
       imagehead label my_face/
-      imagehead label my_face/ --new --images rest.jpg --images open.jpg --images bilabial.jpg
+      imagehead label my_face/ --new --images 'photos/*.jpg'
+      imagehead label my_face/ --new --images rest.jpg open.jpg bilabial.jpg
     """
-    from ..label import new_set
+    from ..label import NoFaceWarning, new_set
 
     root = Path(directory)
+    if root.is_file():
+        raise click.UsageError(f"DIR {directory!r} is a file; give the set's directory first: "
+                               "imagehead label DIR --new --images 'photos/*.jpg'")
+    if more_images and not images:
+        raise click.UsageError(f"unexpected extra arguments ({' '.join(more_images)}); images go after --images")
     if create:
-        manifest = new_set(root, images)
-        click.echo(f"created {manifest} with {len(images)} images; correct the points in the page", err=True)
+        paths = _expand_images(images + more_images)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", NoFaceWarning)
+            manifest = new_set(root, paths)
+        for warning in caught:
+            if issubclass(warning.category, NoFaceWarning):
+                if not quiet():
+                    click.echo(f"imagehead label: warning: {warning.message}", err=True)
+            else:
+                warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+        report(f"created {manifest} with {len(paths)} images; correct the points in the page")
     elif images:
         raise click.UsageError("--images goes with --new")
     if not root.is_dir():
         raise InputError(f"{directory!r} does not exist (start a set with --new --images ...)")
-    manifest = root / "visemes.json"
-    if not manifest.is_file():
+    if not (root / "visemes.json").exists():
         raise InputError(f"{directory!r} has no visemes.json (start a set with --new --images ...)")
-    try:
-        data = json.loads(manifest.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{manifest}: not a readable manifest ({exc})") from None
+    data, manifest = read_manifest(root)
     if isinstance(data, dict) and isinstance(data.get("version"), int) and data["version"] > SCHEMA_VERSION:
         raise InputError(f"{manifest}: schema version {data['version']} is newer than this imagehead reads "
                          f"({SCHEMA_VERSION}); upgrade imagehead")

@@ -1,18 +1,21 @@
 """Starting a viseme set from photographs: the template placed on each face."""
 
-import json
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .._io import write_text_atomic
 from ..errors import InputError
-from ..visemes import VISEME_SETS, load_visemes, sample_visemes_path
+from ..visemes import SCHEMA, SCHEMA_VERSION, VISEME_SETS, load_visemes, sample_visemes_path, save_visemes
 from ..visemes.images import image_size, read_image
 from ..visemes.template import LANDMARKS
 
-__all__ = ["detect_face", "place_template", "new_set"]
+__all__ = ["NoFaceWarning", "detect_face", "place_template", "new_set"]
+
+
+class NoFaceWarning(UserWarning):
+    """No face was found in some photographs of a new set: the template there needs moving by hand."""
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr"}
 
@@ -37,14 +40,17 @@ def place_template(width, height, face=None):
     """Return the template's points (the sample face's rest pose) fitted to an image.
 
     The face box found by :func:`detect_face` on the sample face is mapped
-    onto the detected box (scale and offset); with no face, the template is
-    scaled to the image. Image-corner and edge anchors go to the image's own
+    onto the detected box (scale and offset); with no face, the sample's
+    whole image is scaled onto this one. Image-corner and edge anchors go to the image's own
     corners and edges.
     """
     sample = load_visemes(sample_visemes_path())
     points = sample.geometry(sample.rest).copy()
-    reference = detect_face(sample.image(sample.rest)) or (0, 0, sample.width, sample.height)
-    target = face or (0, 0, width, height)
+    if face is None:  # the sample's whole image onto this one: the face where the sample has it
+        reference, target = (0, 0, sample.width, sample.height), (0, 0, width, height)
+    else:
+        reference = detect_face(sample.image(sample.rest)) or (0, 0, sample.width, sample.height)
+        target = face
     scale = np.array([target[2] / reference[2], target[3] / reference[3]])
     points = (points - reference[:2]) * scale + target[:2]
     anchors = {"corner_tl": (0, 0), "edge_top": (width / 2, 0), "corner_tr": (width, 0),
@@ -63,6 +69,18 @@ def new_set(directory, images):
     (``open.jpg``), else ``viseme_1``... The user then corrects the points
     and labels in the labelling page.
 
+    Returns
+    -------
+    path : pathlib.Path
+        The manifest written.
+
+    Warns
+    -----
+    NoFaceWarning
+        When no face is found in some of the images, naming them: the
+        template there is placed as on the first face found, or scaled to the
+        whole image when there is none.
+
     Raises
     ------
     InputError
@@ -80,6 +98,10 @@ def new_set(directory, images):
             raise InputError(f"{str(path)!r} is not an image imagehead reads ({', '.join(sorted(_IMAGE_SUFFIXES))})")
         if not path.is_file():
             raise InputError(f"image {str(path)!r} does not exist")
+    names = [path.name for path in paths]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise InputError(f"two images are named {twice[0]!r}; a set keeps its images side by side, so rename one")
     sizes = {image_size(p)[:2] for p in paths}
     if len(sizes) != 1:
         raise InputError(f"the images differ in size ({', '.join(f'{w}x{h}' for w, h in sorted(sizes))}); "
@@ -88,22 +110,33 @@ def new_set(directory, images):
     directory.mkdir(parents=True, exist_ok=True)
     known = set(VISEME_SETS["default"])
     visemes, used = [], set()
-    # One face box for every image (found on the first): the fixed anchors
+    # One face box for every image (the first one found): the fixed anchors
     # must be the same in all of them, and the head should not move between
     # the photographs anyway.
-    face = detect_face(read_image(paths[0]))
-    points = np.round(place_template(width, height, face), 2).tolist()
+    faces = [detect_face(read_image(path)) for path in paths]
+    face = next((box for box in faces if box is not None), None)
+    points = place_template(width, height, face)
     for number, path in enumerate(paths, start=1):
         name = path.name
         if path.resolve().parent != directory.resolve():
             shutil.copyfile(path, directory / name)
         label = path.stem if path.stem in known and path.stem not in used else f"viseme_{number}"
         used.add(label)
-        visemes.append({"label": label, "image": name, "points": [list(p) for p in points]})
+        visemes.append({"label": label, "image": name, "points": points})
     if not any(v["label"] == "rest" for v in visemes):
         visemes[0]["label"] = "rest"
-    manifest = {"schema": "imagehead.visemes", "version": 1, "image_size": [width, height], "map": "default",
+    manifest = {"schema": SCHEMA, "version": SCHEMA_VERSION, "image_size": [width, height], "map": "default",
                 "rest": "rest", "landmarks": [{"name": n, "group": g, "fixed": f} for n, g, f in LANDMARKS],
                 "visemes": visemes}
-    write_text_atomic(directory / "visemes.json", json.dumps(manifest, indent=1) + "\n")
-    return directory / "visemes.json"
+    written = save_visemes(manifest, directory)
+    missing = [path.name for path, box in zip(paths, faces, strict=True) if box is None]
+    if face is None:
+        warnings.warn(NoFaceWarning(
+            f"no face found in {', '.join(missing)}: the template was placed by default (scaled to the whole "
+            "image); move the points onto the face in the page"), stacklevel=2)
+    elif missing:
+        found = paths[faces.index(face)].name
+        warnings.warn(NoFaceWarning(
+            f"no face found in {', '.join(missing)}: the template was placed there as on the face found in "
+            f"{found}; check the points in the page"), stacklevel=2)
+    return written

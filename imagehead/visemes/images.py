@@ -7,6 +7,9 @@ scales whatever it is given to the file's range, so a ``uint8`` frame written
 to EXR holds 0-1 like any other EXR.
 """
 
+import contextlib
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +56,29 @@ def _reason(message, *, default):
     return f"{default} ({message})"
 
 
+@contextlib.contextmanager
+def _c_stderr(messages):
+    """Collect what C libraries print on file descriptor 2 (libpng's "libpng error: ...") into `messages`.
+
+    Those lines bypass Python and would sit beside imagehead's own one-line
+    error; collected, they become part of its reason instead.
+    """
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to keep clean
+        yield
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            messages.append(sink.read().decode("utf-8", "replace"))
+
+
 def _open(path):
     """Open an image file for reading with OpenImageIO, or raise InputError."""
     oiio = _oiio()
@@ -64,9 +90,12 @@ def _open(path):
     # Colour as stored: OpenImageIO would otherwise multiply it by alpha.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    image = oiio.ImageInput.open(str(path), config)
+    printed = []
+    with _c_stderr(printed):
+        image = oiio.ImageInput.open(str(path), config)
     if image is None:
-        reason = _reason(oiio.geterror(), default="not an image file OpenImageIO can read, or corrupt")
+        reason = _reason(oiio.geterror() + "\n" + "".join(printed),
+                         default="not an image file OpenImageIO can read, or corrupt")
         raise InputError(f"cannot read image {str(path)!r}: {reason}")
     return image
 
@@ -122,9 +151,12 @@ def read_image(path):
                 "scale it down"
             )
         channels = min(3, spec.nchannels)
-        pixels = image.read_image(0, 0, 0, channels, oiio.FLOAT)
+        printed = []
+        with _c_stderr(printed):
+            pixels = image.read_image(0, 0, 0, channels, oiio.FLOAT)
         if pixels is None:
-            reason = _reason(image.geterror() or oiio.geterror(), default="truncated or unreadable")
+            reason = _reason((image.geterror() or oiio.geterror()) + "\n" + "".join(printed),
+                             default="truncated or unreadable")
             raise InputError(f"cannot read the pixels of image {str(path)!r}: {reason}")
     finally:
         image.close()

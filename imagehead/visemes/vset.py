@@ -25,19 +25,21 @@ one value per shape component (thesis eq. 5.1).
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._io import write_text_atomic
 from ..errors import InputError
 from ..speech.phoneset import PHONES
 from .images import image_bits, image_size, read_image
 from .maps import MAPS, phone_to_viseme_map
 from .template import GROUPS
 
-__all__ = ["VisemeSet", "load_visemes", "sample_visemes_path", "SCHEMA", "SCHEMA_VERSION",
-           "COINCIDENT_PX", "DOMINANCE_KEYS"]
+__all__ = ["VisemeSet", "load_visemes", "read_manifest", "save_visemes", "validate_manifest", "sample_visemes_path",
+           "SCHEMA", "SCHEMA_VERSION", "COINCIDENT_PX", "DOMINANCE_KEYS", "MAX_LANDMARKS", "MAX_MANIFEST_BYTES"]
 
 SCHEMA = "imagehead.visemes"
 SCHEMA_VERSION = 1
@@ -45,6 +47,12 @@ COINCIDENT_PX = 0.5
 """Two landmarks of one image closer than this (pixels) are coincident: no warp can separate them."""
 FIXED_TOLERANCE_PX = 0.5
 DOMINANCE_KEYS = ("alpha", "theta_back", "theta_fwd", "c")
+MAX_LANDMARKS = 1000
+"""A set has at most this many landmarks (the default template has 52)."""
+MAX_MANIFEST_BYTES = 64 * 2**20
+"""A manifest file is at most this large (64 MiB)."""
+POINT_DECIMALS = 4
+"""Points are saved rounded to 1e-4 px."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,6 +132,29 @@ class VisemeSet:
         """Bits per channel of viseme `label`'s image file (8 for ordinary PNG/JPEG)."""
         return image_bits(self.images[self.index(label)])
 
+    @classmethod
+    def from_manifest(cls, data, root):
+        """Build a set from manifest data whose images are in `root`.
+
+        Parameters
+        ----------
+        data : dict
+            The manifest, as parsed from JSON.
+        root : str or os.PathLike
+            The set's directory.
+
+        Raises
+        ------
+        InputError
+            With the problems :func:`validate_manifest` finds (the first one
+            on the first line, with how many more).
+        """
+        root = Path(root)
+        problems = validate_manifest(data, root)
+        if problems:
+            raise InputError(_problems_message(root / "visemes.json", problems))
+        return _build(data, root)
+
     def viseme_of(self, phone):
         """Return the label of the viseme that shows `phone`."""
         return self.phone_map[phone]
@@ -146,36 +177,437 @@ def sample_visemes_path():
     return package.parent / "sample_visemes"
 
 
-def _fail(where, message):
-    raise InputError(f"{where}: {message}")
+# --- reading -----------------------------------------------------------------
+
+def _manifest_file(path):
+    """Return the manifest file `path` names: a set's directory, or its JSON file."""
+    root = Path(path) if path is not None else sample_visemes_path()
+    if root.name == "visemes.json" or (root.suffix == ".json" and not root.is_dir()):
+        return root
+    return root / "visemes.json"
 
 
-def _number(value, where, what):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        _fail(where, f"{what} must be a finite number, got {value!r}")
-    return float(value)
+def _decode_json(raw, where):
+    """Parse `raw` bytes as UTF-8 JSON, or raise InputError naming `where`."""
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{where}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
+                         "save it as UTF-8") from None
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise InputError(f"{where}: nested too deeply (arrays or objects inside each other thousands of "
+                         "levels deep); a manifest is a few levels deep") from None
+    except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
+        raise InputError(f"{where}: not valid JSON ({exc})") from None
 
 
-def _parse_dominance(spec, where):
+def read_manifest(path=None):
+    """Read a viseme set's manifest as JSON data, without checking its contents.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        The set's directory, or its ``visemes.json``. Default: the bundled
+        sample face.
+
+    Returns
+    -------
+    data : object
+        The parsed JSON; :func:`validate_manifest` says what is wrong with it.
+    manifest : pathlib.Path
+        The file read.
+
+    Raises
+    ------
+    InputError
+        If the set's directory or its manifest is missing, the manifest is a
+        directory or not a regular file, cannot be read, is larger than
+        :data:`MAX_MANIFEST_BYTES`, is not UTF-8, not JSON, or is nested too
+        deeply.
+    """
+    manifest = _manifest_file(path)
+    root = manifest.parent
+    if not root.is_dir():
+        raise InputError(f"viseme set {str(root)!r} is not a directory")
+    if manifest.is_dir():
+        raise InputError(f"{manifest}: is a directory; a viseme set's visemes.json must be a JSON file "
+                         "(remove or rename the directory)")
+    if not manifest.exists():
+        raise InputError(f"{str(root)!r} is not a viseme set: it has no visemes.json")
+    if not manifest.is_file():
+        raise InputError(f"{manifest}: not a regular file; visemes.json must be a JSON file")
+    try:
+        with open(manifest, "rb") as file:
+            raw = file.read(MAX_MANIFEST_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"{manifest}: cannot read it ({exc.strerror or exc})") from None
+    if len(raw) > MAX_MANIFEST_BYTES:
+        raise InputError(f"{manifest}: larger than {MAX_MANIFEST_BYTES // 2**20} MiB; "
+                         "a manifest holds names and points, never image data")
+    return _decode_json(raw, manifest), manifest
+
+
+# --- validating ----------------------------------------------------------------
+
+_DOMINANCE_BOUNDS = {"alpha": ">", "theta_back": ">=", "theta_fwd": ">=", "c": ">"}
+_MAX_LISTED_PAIRS = 10
+
+
+def _show(value, limit=60):
+    """Return a short repr of `value` for a message."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _is_int(value):
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _number_problem(value):
+    """Why `value` is not a finite JSON number, or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"must be a finite number, got {_show(value)}"
+    try:
+        finite = math.isfinite(float(value))
+    except OverflowError:  # an integer of hundreds of digits
+        finite = False
+    return None if finite else f"must be a finite number, got {_show(value)}"
+
+
+def _bounded_numbers_problem(value, relation):
+    """Why `value` is not a number (or non-empty list of numbers) `relation` 0, or None."""
+    values = value if isinstance(value, list) else [value]
+    if not values:
+        return "an empty list; give a number, or one number per shape component"
+    why = next((w for w in map(_number_problem, values) if w), None)
+    if why:
+        return why
+    if any(v < 0 or (relation == ">" and v == 0) for v in values):
+        return f"must be {relation} 0, got {_show(value)}"
+    return None
+
+
+def _name(names, k):
+    """Return the quoted name of landmark `k`, for a message."""
+    return repr(names[k]) if names is not None and names[k] is not None else f"landmarks[{k}]"
+
+
+def _check_landmarks(landmarks, problems):
+    """Check the landmark list; return each one's name (None where broken) and the fixed mask."""
+    if not isinstance(landmarks, list) or not landmarks:
+        problems.append("landmarks: must be a non-empty list of {'name', 'group', 'fixed'} objects, "
+                        f"got {_show(landmarks)}")
+        return None, None
+    if len(landmarks) > MAX_LANDMARKS:
+        problems.append(f"landmarks: {len(landmarks)} landmarks, more than the {MAX_LANDMARKS} a set may have")
+        return None, None
+    names, fixed, seen = [], [], {}
+    for i, entry in enumerate(landmarks):
+        at = f"landmarks[{i}]"
+        if not isinstance(entry, dict):
+            problems.append(f"{at}: must be an object with a 'name', got {_show(entry)}")
+            names.append(None)
+            fixed.append(False)
+            continue
+        name = entry.get("name")
+        if not isinstance(name, str) or not name:
+            problems.append(f"{at}.name: must be a non-empty string, got {_show(name)}")
+            name = None
+        elif name in seen:
+            problems.append(f"{at}.name: duplicate landmark name {name!r} (also landmarks[{seen[name]}])")
+        else:
+            seen[name] = i
+        is_fixed = entry.get("fixed", False)
+        if not isinstance(is_fixed, bool):
+            problems.append(f"{at}.fixed: must be true or false, got {_show(is_fixed)}")
+            is_fixed = False
+        group = entry.get("group", "anchor" if is_fixed else "jaw")
+        if not isinstance(group, str) or group not in GROUPS:
+            problems.append(f"{at}.group: unknown group {_show(group)} for landmark {_show(name)}; "
+                            f"known: {', '.join(GROUPS)}")
+        names.append(name)
+        fixed.append(is_fixed)
+    return names, np.array(fixed, dtype=bool)
+
+
+def _image_problems(image, root, size):
+    """Return what is wrong with a viseme's image name (and, with `root`, its file)."""
+    if not isinstance(image, str) or not image:
+        return [f"must be the image's file name, got {_show(image)}"]
+    if any(ord(c) < 32 for c in image):
+        return [f"{_show(image)} holds control characters; name the image file plainly"]
+    if image.startswith(("/", "\\")) or ".." in image.replace("\\", "/").split("/"):
+        return [f"{image!r} is outside the set's directory; an image must be a file inside it, named "
+                "relative to it (e.g. 'open.png')"]
+    if root is None:
+        return []
+    path = os.path.realpath(os.path.join(root, image))
+    if os.path.commonpath([root, path]) != root:
+        return [f"{image!r} leads outside the set's directory through a symbolic link; "
+                f"copy the image into {root!r} instead"]
+    if not os.path.isfile(path):
+        return [f"image {image!r} does not exist in {root!r}"]
+    if size is None:
+        return []
+    try:
+        w, h, _ = image_size(path)
+    except InputError as exc:
+        return [str(exc).splitlines()[0]]
+    if (w, h) != tuple(size):
+        return [f"image {image!r} is {w}x{h}, but image_size is {size[0]}x{size[1]} "
+                "(all images of a set must have one size)"]
+    return []
+
+
+def _check_points(pts, names, size, at, about, problems):
+    """Check one viseme's points; return them as an (n, 2) array when they are usable, else None."""
+    if not isinstance(pts, list):
+        problems.append(f"{at}: must be a list of [x, y] pairs, one per landmark, got {_show(pts)}{about}")
+        return None
+    n = len(names) if names is not None else None
+    if n is not None and len(pts) != n:
+        problems.append(f"{at}: {len(pts)} points, the landmarks list has {n}{about}")
+    bad = []
+    for k, p in enumerate(pts):
+        if not isinstance(p, list) or len(p) != 2:
+            bad.append(f"{at}[{k}]: must be an [x, y] pair, got {_show(p)}")
+            continue
+        why = [f"{axis} {w}" for axis, w in zip("xy", map(_number_problem, p), strict=True) if w]
+        if why:
+            bad.append(f"{at}[{k}]: {why[0]}")
+    if bad:
+        more = f" (and {len(bad) - 1} more bad point{'s' * (len(bad) > 2)})" if len(bad) > 1 else ""
+        problems.append(f"{bad[0]}{about}{more}")
+    if bad or n is None or len(pts) != n:
+        return None
+    xy = np.array(pts, dtype=np.float64)
+    if size is not None:
+        width, height = size
+        outside = (xy[:, 0] < 0) | (xy[:, 0] > width) | (xy[:, 1] < 0) | (xy[:, 1] > height)
+        for k in np.nonzero(outside)[0]:
+            problems.append(f"{at}[{k}]: landmark {_name(names, k)} at ({xy[k, 0]:g}, {xy[k, 1]:g}) is outside "
+                            f"the {width}x{height} image{about}")
+    distances = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    pairs = np.argwhere(np.triu(distances < COINCIDENT_PX, 1))
+    for a, b in pairs[:_MAX_LISTED_PAIRS]:
+        problems.append(f"{at}: landmarks {_name(names, a)} and {_name(names, b)} coincide ({distances[a, b]:.2f} px "
+                        f"apart; they must be at least {COINCIDENT_PX} px apart){about}")
+    if len(pairs) > _MAX_LISTED_PAIRS:
+        problems.append(f"{at}: {len(pairs) - _MAX_LISTED_PAIRS} more pairs of landmarks coincide{about}")
+    return xy
+
+
+def _check_phones(entry, at, about, label, overrides, problems):
+    """Check a viseme's 'phones', recording the phones it takes over in `overrides`."""
+    phones = entry.get("phones", [])
+    if not isinstance(phones, list):
+        problems.append(f"{at}.phones: must be a list of phone names, got {_show(phones)}{about}")
+        return
+    for phone in phones:
+        if not isinstance(phone, str) or phone not in PHONES:
+            problems.append(f"{at}.phones: lists {_show(phone)}, which is not a phone of imagehead's set{about}")
+        elif phone in overrides and overrides[phone] != label:
+            problems.append(f"{at}.phones: phone {phone!r} is claimed by both {overrides[phone]!r} and {label!r}")
+        elif label is not None:
+            overrides[phone] = label
+
+
+def _check_dominance(spec, at, about, problems):
     if not isinstance(spec, dict):
-        _fail(where, f"'dominance' must be an object with keys {', '.join(DOMINANCE_KEYS)}")
-    unknown = sorted(set(spec) - set(DOMINANCE_KEYS))
+        problems.append(f"{at}: must be an object with keys {', '.join(DOMINANCE_KEYS)}, got {_show(spec)}{about}")
+        return
+    unknown = sorted(str(key) for key in set(spec) - set(DOMINANCE_KEYS))
     if unknown:
-        _fail(where, f"unknown dominance keys {unknown}; known: {', '.join(DOMINANCE_KEYS)}")
-    parsed = {}
-    for key, value in spec.items():
-        values = value if isinstance(value, list) else [value]
-        if not values:
-            _fail(where, f"dominance {key} is an empty list")
-        numbers = [_number(v, where, f"dominance {key}") for v in values]
-        if key == "alpha" and any(v <= 0 for v in numbers):
-            _fail(where, f"dominance alpha must be > 0, got {value!r}")
-        if key in ("theta_back", "theta_fwd") and any(v < 0 for v in numbers):
-            _fail(where, f"dominance {key} must be >= 0, got {value!r}")
-        if key == "c" and any(v <= 0 for v in numbers):
-            _fail(where, f"dominance c must be > 0, got {value!r}")
-        parsed[key] = numbers[0] if not isinstance(value, list) else np.array(numbers)
-    return parsed
+        problems.append(f"{at}: unknown keys {unknown}; known: {', '.join(DOMINANCE_KEYS)}{about}")
+    for key, relation in _DOMINANCE_BOUNDS.items():
+        why = _bounded_numbers_problem(spec[key], relation) if key in spec else None
+        if why:
+            problems.append(f"{at}.{key}: {why}{about}")
+
+
+def _check_visemes(visemes, names, size, root, problems):
+    """Check every viseme; return the labels (None where broken), usable points by index, phone overrides."""
+    if not isinstance(visemes, list):
+        problems.append(f"visemes: must be a list of viseme objects, got {_show(visemes)}")
+        return [], {}, {}
+    if len(visemes) < 2:
+        problems.append(f"visemes: a viseme set needs at least two visemes, this one has {len(visemes)}")
+    labels, seen, points, overrides = [], {}, {}, {}
+    for i, entry in enumerate(visemes):
+        at = f"visemes[{i}]"
+        if not isinstance(entry, dict):
+            problems.append(f"{at}: must be an object with 'label', 'image' and 'points', got {_show(entry)}")
+            labels.append(None)
+            continue
+        label, about = entry.get("label"), ""
+        if not isinstance(label, str) or not label:
+            problems.append(f"{at}.label: must be a non-empty string, got {_show(label)}")
+            label = None
+        else:
+            about = f" (viseme {label!r})"
+            if label in seen:
+                problems.append(f"{at}.label: duplicate viseme label {label!r} (also visemes[{seen[label]}])")
+            else:
+                seen[label] = i
+        labels.append(label)
+        problems.extend(f"{at}.image: {m}{about}" for m in _image_problems(entry.get("image"), root, size))
+        xy = _check_points(entry.get("points"), names, size, f"{at}.points", about, problems)
+        if xy is not None:
+            points[i] = xy
+        _check_phones(entry, at, about, label, overrides, problems)
+        if "dominance" in entry:
+            _check_dominance(entry["dominance"], f"{at}.dominance", about, problems)
+        if "range" in entry:
+            why = _bounded_numbers_problem(entry["range"], ">=")
+            if why:
+                problems.append(f"{at}.range: {why} (standard deviations){about}")
+    return labels, points, overrides
+
+
+def _check_fixed(names, fixed, points, problems):
+    """Check that fixed landmarks stand at one place in every viseme."""
+    if fixed is None or not fixed.any() or len(points) < 2:
+        return
+    order = sorted(points)
+    stack = np.array([points[i] for i in order])[:, fixed]
+    moves = np.hypot(*(stack - stack[:1]).transpose(2, 0, 1))  # (n_visemes, n_fixed)
+    for j in np.nonzero(moves.max(axis=0) > FIXED_TOLERANCE_PX)[0]:
+        k = np.nonzero(fixed)[0][j]
+        other = order[int(np.argmax(moves[:, j]))]
+        problems.append(f"landmarks[{k}]: fixed landmark {_name(names, k)} moves by {moves[:, j].max():.2f} px "
+                        f"between visemes[{order[0]}] and visemes[{other}]; fixed points must be at the same "
+                        "place in every image (or mark it not fixed)")
+
+
+def _check_phone_map(data, labels, overrides, map_name, problems):
+    """Check 'phone_map' and 'rest' against the visemes."""
+    known = [label for label in labels if label is not None]
+    extra = data.get("phone_map", {})
+    if not isinstance(extra, dict):
+        problems.append(f"phone_map: must be an object of phone to viseme label, got {_show(extra)}")
+        extra = {}
+    usable = {}
+    for phone, label in extra.items():
+        at = f"phone_map.{phone}"
+        if phone not in PHONES:
+            problems.append(f"{at}: {phone!r} is not a phone of imagehead's set")
+        elif not isinstance(label, str):
+            problems.append(f"{at}: must be a viseme label, got {_show(label)}")
+        else:
+            usable[phone] = label
+            if label not in known:
+                problems.append(f"{at}: phone {phone!r} is mapped to viseme {label!r}, which the set does not have")
+            if phone in overrides and overrides[phone] != label:
+                problems.append(f"{at}: phone {phone!r} is mapped to {label!r} in 'phone_map' but claimed by "
+                                f"{overrides[phone]!r}")
+    if "rest" in data:
+        rest = data["rest"]
+    elif "rest" in known or map_name is None:
+        rest = "rest"
+    else:
+        rest = phone_to_viseme_map(map_name, {**usable, **overrides})["sil"]
+    if not isinstance(rest, str) or (known and rest not in known):
+        problems.append(f"rest: the rest viseme {_show(rest)} is not among the visemes ({', '.join(known)})")
+
+
+def validate_manifest(data, root=None):
+    """Return every problem of a viseme set's manifest, each naming its field.
+
+    Parameters
+    ----------
+    data : object
+        The manifest as parsed from JSON (the schema is in this module's
+        docstring).
+    root : str or os.PathLike, optional
+        The set's directory. With it, every image is checked as well: a file
+        inside `root` (symbolic links followed), readable, of the manifest's
+        ``image_size``. Without it, image names are still refused when they
+        are absolute or climb out with ``..``.
+
+    Returns
+    -------
+    problems : list of str
+        Empty when the manifest is valid. Each message starts with the field
+        it is about, e.g. ``"visemes[1].points: 51 points, the landmarks list
+        has 52 (viseme 'bilabial')"``.
+
+    Examples
+    --------
+    >>> validate_manifest({"schema": "imagehead.visemes", "version": 9})
+    ['version: schema version 9 is newer than this imagehead reads (1); upgrade imagehead']
+    """
+    if not isinstance(data, dict):
+        return [f"the manifest must be a JSON object, got {_show(data)}"]
+    problems = []
+    if data.get("schema") != SCHEMA:
+        problems.append(f"schema: must be {SCHEMA!r}, got {_show(data.get('schema'))}")
+    version = data.get("version")
+    if not _is_int(version) or version < 1:
+        problems.append(f"version: must be a positive integer (this imagehead writes {SCHEMA_VERSION}), "
+                        f"got {_show(version)}")
+    elif version > SCHEMA_VERSION:
+        return [f"version: schema version {version} is newer than this imagehead reads ({SCHEMA_VERSION}); "
+                "upgrade imagehead"]
+    size = data.get("image_size")
+    if not (isinstance(size, list) and len(size) == 2 and all(_is_int(v) and v > 0 for v in size)):
+        problems.append(f"image_size: must be [width, height] in pixels, got {_show(size)}")
+        size = None
+    map_name = data.get("map", "default")
+    if not isinstance(map_name, str) or map_name not in MAPS:
+        problems.append(f"map: unknown map {_show(map_name)}; known: {', '.join(MAPS)}")
+        map_name = None
+    names, fixed = _check_landmarks(data.get("landmarks"), problems)
+    real_root = os.path.realpath(root) if root is not None else None
+    labels, points, overrides = _check_visemes(data.get("visemes"), names, size, real_root, problems)
+    _check_fixed(names, fixed, points, problems)
+    _check_phone_map(data, labels, overrides, map_name, problems)
+    return problems
+
+
+def _problems_message(where, problems, prefix=""):
+    """One InputError message: the first problem on the first line, the rest below it."""
+    more = len(problems) - 1
+    first = f"{where}: {prefix}{problems[0]}"
+    if not more:
+        return first
+    return f"{first} (and {more} more problem{'s' * (more > 1)})\n" + "\n".join(problems[1:])
+
+
+# --- building ------------------------------------------------------------------
+
+def _numbers(value):
+    return np.array([float(v) for v in value]) if isinstance(value, list) else float(value)
+
+
+def _build(data, root):
+    """Build the VisemeSet of a manifest that :func:`validate_manifest` accepts."""
+    width, height = data["image_size"]
+    landmarks = data["landmarks"]
+    fixed = np.array([entry.get("fixed", False) for entry in landmarks], dtype=bool)
+    groups = tuple(entry.get("group", "anchor" if f else "jaw") for entry, f in zip(landmarks, fixed, strict=True))
+    labels, points, images, overrides, dominance, ranges = [], [], [], {}, {}, {}
+    for entry in data["visemes"]:
+        label = entry["label"]
+        labels.append(label)
+        points.append(np.array(entry["points"], dtype=np.float64))
+        images.append(root / entry["image"])
+        overrides.update(dict.fromkeys(entry.get("phones", []), label))
+        if "dominance" in entry:
+            dominance[label] = {key: _numbers(value) for key, value in entry["dominance"].items()}
+        if "range" in entry:
+            ranges[label] = _numbers(entry["range"])
+    map_name = data.get("map", "default")
+    phone_map = phone_to_viseme_map(map_name, {**data.get("phone_map", {}), **overrides})
+    rest = data.get("rest", "rest" if "rest" in labels else phone_map["sil"])
+    phone_map["sil"] = phone_map["sp"] = rest
+    points = np.array(points)
+    points.flags.writeable = False
+    fixed.flags.writeable = False
+    return VisemeSet(root=root, width=width, height=height, names=tuple(e["name"] for e in landmarks),
+                     groups=groups, fixed=fixed, labels=tuple(labels), points=points, images=tuple(images),
+                     phone_map=phone_map, dominance=dominance, ranges=ranges, rest=rest, map_name=map_name)
 
 
 def load_visemes(path=None):
@@ -194,148 +626,123 @@ def load_visemes(path=None):
     Raises
     ------
     InputError
-        Naming exactly what is wrong: a missing or unreadable manifest or
-        image, a newer schema, images of different sizes, a wrong point
-        count, a point outside the image, coincident landmarks, a fixed
-        landmark that moves, duplicate labels or landmark names, phones
-        mapped to unknown visemes, fewer than two visemes.
+        If the manifest cannot be read (see :func:`read_manifest`) or has
+        problems (see :func:`validate_manifest`): the first problem on the
+        first line with how many more there are, the others on the lines
+        below.
     """
-    root = Path(path) if path is not None else sample_visemes_path()
-    manifest = root / "visemes.json" if root.is_dir() or root.suffix != ".json" else root
-    root = manifest.parent
-    where = str(manifest)
-    if not root.is_dir():
-        raise InputError(f"viseme set {str(root)!r} is not a directory")
+    data, manifest = read_manifest(path)
+    problems = validate_manifest(data, manifest.parent)
+    if problems:
+        raise InputError(_problems_message(manifest, problems))
+    return _build(data, manifest.parent)
+
+
+# --- writing -------------------------------------------------------------------
+
+_LINE_WIDTH = 100
+
+
+def _compact(value, points=False):
+    """`value` as plain JSON data with short numbers: points to 1e-4 px, others to 10 digits."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, dict):
+        return {key: _compact(item, points or key == "points") for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_compact(item, points) for item in value]
+    if isinstance(value, float) and math.isfinite(value):
+        value = round(value, POINT_DECIMALS) if points else float(f"{value:.10g}")
+        return int(value) if value.is_integer() and abs(value) < 2 ** 53 else value
+    return value
+
+
+def _dumps(value, indent=0):
+    """JSON text with every object or list that fits on one line written on one line."""
+    flat = json.dumps(value, ensure_ascii=False, allow_nan=False)
+    if not isinstance(value, (dict, list)) or not value or indent + len(flat) <= _LINE_WIDTH:
+        return flat
+    pad = " " * (indent + 1)
+    if isinstance(value, dict):
+        items = [f"{pad}{json.dumps(str(key), ensure_ascii=False)}: {_dumps(item, indent + 1)}"
+                 for key, item in value.items()]
+        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+    return "[\n" + ",\n".join(pad + _dumps(item, indent + 1) for item in value) + "\n" + " " * indent + "]"
+
+
+def _manifest_of(visemes):
+    """Return the manifest data of a VisemeSet."""
+    base = MAPS.get(visemes.map_name, {})
+    entries = []
+    for label, image, xy in zip(visemes.labels, visemes.images, visemes.points, strict=True):
+        try:
+            name = Path(image).relative_to(visemes.root).as_posix()
+        except ValueError:
+            name = str(image)  # validate_manifest refuses it, naming it
+        entry = {"label": label, "image": name, "points": xy}
+        if label in visemes.dominance:
+            entry["dominance"] = dict(visemes.dominance[label])
+        if label in visemes.ranges:
+            entry["range"] = visemes.ranges[label]
+        entries.append(entry)
+    data = {"schema": SCHEMA, "version": SCHEMA_VERSION, "image_size": [visemes.width, visemes.height],
+            "map": visemes.map_name, "rest": visemes.rest,
+            "landmarks": [{"name": n, "group": g, "fixed": bool(f)}
+                          for n, g, f in zip(visemes.names, visemes.groups, visemes.fixed, strict=True)],
+            "visemes": entries}
+    phone_map = {phone: label for phone, label in visemes.phone_map.items()
+                 if phone not in ("sil", "sp") and base.get(phone) != label}
+    if phone_map:
+        data["phone_map"] = phone_map
+    return data
+
+
+def save_visemes(visemes, directory):
+    """Write a viseme set's manifest, ``visemes.json``, into `directory` atomically.
+
+    The manifest is checked first (:func:`validate_manifest`, images
+    included) and nothing is written when it has a problem. Points are
+    rounded to 1e-4 px, other numbers to 10 significant digits, whole numbers
+    written as integers (no ``0.5700000000000001``); what fits on a line
+    stands on one line (a landmark, a point).
+
+    Parameters
+    ----------
+    visemes : VisemeSet or dict
+        A loaded set, or manifest data (lists or ndarrays for the points).
+    directory : str or os.PathLike
+        The set's directory; the images the manifest names must be in it.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The manifest written.
+
+    Raises
+    ------
+    InputError
+        If `directory` is not a directory, the manifest has a problem (the
+        first one named, with how many more), or the file cannot be written.
+    """
+    directory = Path(directory)
+    target = directory / "visemes.json"
+    if not directory.is_dir():
+        raise InputError(f"cannot save a viseme set into {str(directory)!r}: not a directory")
+    data = _manifest_of(visemes) if isinstance(visemes, VisemeSet) else visemes
     try:
-        data = json.loads(manifest.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{str(root)!r} is not a viseme set: it has no visemes.json") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{where}: not UTF-8 text") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{where}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        _fail(where, "the manifest must be a JSON object")
-    if data.get("schema") != SCHEMA:
-        _fail(where, f"'schema' must be {SCHEMA!r}, got {data.get('schema')!r}")
-    version = data.get("version")
-    if not isinstance(version, int) or isinstance(version, bool):
-        _fail(where, f"'version' must be an integer, got {version!r}")
-    if version > SCHEMA_VERSION:
-        _fail(where, f"schema version {version} is newer than this imagehead reads ({SCHEMA_VERSION}); "
-                     "upgrade imagehead")
-
-    size = data.get("image_size")
-    if (not isinstance(size, list) or len(size) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
-        _fail(where, f"'image_size' must be [width, height] in pixels, got {size!r}")
-    width, height = size
-
-    landmarks = data.get("landmarks")
-    if not isinstance(landmarks, list) or not landmarks:
-        _fail(where, "'landmarks' must be a non-empty list")
-    names, groups, fixed = [], [], []
-    for i, entry in enumerate(landmarks):
-        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str) or not entry["name"]:
-            _fail(where, f"landmark {i + 1} must be an object with a 'name'")
-        name = entry["name"]
-        if name in names:
-            _fail(where, f"duplicate landmark name {name!r}")
-        group = entry.get("group", "anchor" if entry.get("fixed") else "jaw")
-        if group not in GROUPS:
-            _fail(where, f"landmark {name!r} has unknown group {group!r}; known: {', '.join(GROUPS)}")
-        if not isinstance(entry.get("fixed", False), bool):
-            _fail(where, f"landmark {name!r}: 'fixed' must be true or false")
-        names.append(name)
-        groups.append(group)
-        fixed.append(entry.get("fixed", False))
-    fixed = np.array(fixed, dtype=bool)
-
-    visemes = data.get("visemes")
-    if not isinstance(visemes, list):
-        _fail(where, "'visemes' must be a list")
-    if len(visemes) < 2:
-        _fail(where, f"a viseme set needs at least two visemes, this one has {len(visemes)}")
-    labels, points, images, overrides, dominance, ranges = [], [], [], {}, {}, {}
-    for i, entry in enumerate(visemes):
-        if not isinstance(entry, dict) or not isinstance(entry.get("label"), str) or not entry["label"]:
-            _fail(where, f"viseme {i + 1} must be an object with a 'label'")
-        label = entry["label"]
-        at = f"{where}, viseme {label!r}"
-        if label in labels:
-            _fail(where, f"duplicate viseme label {label!r}")
-        image = entry.get("image")
-        if not isinstance(image, str) or not image:
-            _fail(at, "needs an 'image' file name")
-        image_path = (root / image)
-        if not image_path.is_file():
-            _fail(at, f"image {image!r} does not exist in {str(root)!r}")
-        w, h, _ = image_size(image_path)
-        if (w, h) != (width, height):
-            _fail(at, f"image {image!r} is {w}x{h}, but image_size is {width}x{height} "
-                      "(all images of a set must have one size)")
-        pts = entry.get("points")
-        if not isinstance(pts, list) or not all(isinstance(p, list) and len(p) == 2 for p in pts):
-            _fail(at, "'points' must be a list of [x, y] pairs")
-        if len(pts) != len(names):
-            _fail(at, f"has {len(pts)} points; the landmark list has {len(names)}")
-        xy = np.array([[_number(v, at, "a point coordinate") for v in p] for p in pts])
-        outside = np.nonzero((xy[:, 0] < 0) | (xy[:, 0] > width) | (xy[:, 1] < 0) | (xy[:, 1] > height))[0]
-        if len(outside):
-            k = outside[0]
-            _fail(at, f"landmark {names[k]!r} at ({xy[k, 0]:g}, {xy[k, 1]:g}) is outside the "
-                      f"{width}x{height} image")
-        distances = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-        distances[np.diag_indices(len(names))] = np.inf
-        a, b = np.unravel_index(np.argmin(distances), distances.shape)
-        if distances[a, b] < COINCIDENT_PX:
-            _fail(at, f"landmarks {names[min(a, b)]!r} and {names[max(a, b)]!r} coincide "
-                      f"({distances[a, b]:.2f} px apart; they must be at least {COINCIDENT_PX} px apart)")
-        for phone in entry.get("phones", []):
-            if phone not in PHONES:
-                _fail(at, f"'phones' lists {phone!r}, which is not a phone of imagehead's set")
-            if phone in overrides:
-                _fail(where, f"phone {phone!r} is claimed by both {overrides[phone]!r} and {label!r}")
-            overrides[phone] = label
-        if "dominance" in entry:
-            dominance[label] = _parse_dominance(entry["dominance"], at)
-        if "range" in entry:
-            spec = entry["range"] if isinstance(entry["range"], list) else [entry["range"]]
-            widths = [_number(v, at, "range") for v in spec]
-            if not widths or any(v < 0 for v in widths):
-                _fail(at, f"'range' must be one or more numbers >= 0 (standard deviations), got {entry['range']!r}")
-            ranges[label] = widths[0] if not isinstance(entry["range"], list) else np.array(widths)
-        labels.append(label)
-        points.append(xy)
-        images.append(image_path)
-    points = np.array(points)
-    if fixed.any():
-        spread = np.max(np.hypot(*(points[:, fixed] - points[:1, fixed]).transpose(2, 0, 1)), axis=0)
-        moving = np.nonzero(spread > FIXED_TOLERANCE_PX)[0]
-        if len(moving):
-            k = np.nonzero(fixed)[0][moving[0]]
-            _fail(where, f"fixed landmark {names[k]!r} moves by {spread[moving[0]]:.2f} px between visemes; "
-                         "fixed points must be at the same place in every image (or mark it not fixed)")
-
-    map_name = data.get("map", "default")
-    if map_name not in MAPS:
-        _fail(where, f"unknown 'map' {map_name!r}; known: {', '.join(MAPS)}")
-    extra = data.get("phone_map", {})
-    if not isinstance(extra, dict):
-        _fail(where, "'phone_map' must be an object of phone to viseme label")
-    for phone, label in extra.items():
-        if phone in overrides and overrides[phone] != label:
-            _fail(where, f"phone {phone!r} is mapped to {label!r} in 'phone_map' but claimed by {overrides[phone]!r}")
-    phone_map = phone_to_viseme_map(map_name, {**extra, **overrides})
-    rest = data.get("rest", "rest" if "rest" in labels else phone_map["sil"])
-    if rest not in labels:
-        _fail(where, f"the rest viseme {rest!r} is not among the visemes ({', '.join(labels)})")
-    phone_map["sil"] = phone_map["sp"] = rest
-    for phone, label in {**extra, **overrides}.items():
-        if label not in labels:
-            _fail(where, f"phone {phone!r} is mapped to viseme {label!r}, which the set does not have")
-    points.flags.writeable = False
-    fixed.flags.writeable = False
-    return VisemeSet(root=root, width=width, height=height, names=tuple(names), groups=tuple(groups),
-                     fixed=fixed, labels=tuple(labels), points=points, images=tuple(images),
-                     phone_map=phone_map, dominance=dominance, ranges=ranges, rest=rest, map_name=map_name)
+        data = _compact(data)
+        problems = validate_manifest(data, directory)
+        text = None if problems else _dumps(data) + "\n"
+    except RecursionError:
+        raise InputError(f"{target}: not saved: the data is nested too deeply to be a manifest") from None
+    except (TypeError, ValueError) as exc:  # NaN or a non-JSON object in a field the schema does not know
+        raise InputError(f"{target}: not saved: it holds a value JSON cannot store ({exc})") from None
+    if problems:
+        raise InputError(_problems_message(target, problems, "not saved: "))
+    try:
+        write_text_atomic(target, text)
+    except OSError as exc:
+        raise InputError(f"{target}: cannot write it ({exc.strerror or exc})") from None
+    return target
