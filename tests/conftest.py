@@ -32,5 +32,13 @@ def grid_dir():
     return GRID
 
 
+@pytest.fixture
+def face(tmp_path):
+    """A copy of the bundled sample viseme set that a test may change."""
+    root = tmp_path / "face"
+    shutil.copytree(imagehead.visemes.sample_visemes_path(), root)
+    return root
+
+
 needs_festival = pytest.mark.skipif(shutil.which("festival") is None,
                                     reason="the festival program is not installed (apt-get install festival)")

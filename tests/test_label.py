@@ -19,13 +19,6 @@ from imagehead.visemes import sample_visemes_path
 
 
 @pytest.fixture
-def face(tmp_path):
-    root = tmp_path / "face"
-    shutil.copytree(sample_visemes_path(), root)
-    return root
-
-
-@pytest.fixture
 def server(face):
     srv = LabelServer(face, 0)
     thread = threading.Thread(target=srv.serve_forever, daemon=True)

@@ -16,13 +16,6 @@ from imagehead.visemes import sample_visemes_path
 SAMPLE = sample_visemes_path()
 
 
-@pytest.fixture
-def face(tmp_path):
-    root = tmp_path / "face"
-    shutil.copytree(SAMPLE, root)
-    return root
-
-
 def start(root, **options):
     srv = LabelServer(root, 0, **options)
     threading.Thread(target=srv.serve_forever, daemon=True).start()

@@ -13,13 +13,6 @@ from imagehead.visemes import load_visemes, sample_visemes_path, save_visemes, v
 SAMPLE = sample_visemes_path()
 
 
-@pytest.fixture
-def face(tmp_path):
-    root = tmp_path / "face"
-    shutil.copytree(SAMPLE, root)
-    return root
-
-
 def sample_data():
     return json.loads((SAMPLE / "visemes.json").read_text())
 

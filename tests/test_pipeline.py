@@ -309,3 +309,15 @@ def test_mesh_video_memory_is_flat_in_length(tmp_path):
     small = peak_mb("render", short, "-o", tmp_path / "s.mp4", *options)
     large = peak_mb("render", long, "-o", tmp_path / "l.mp4", *options)
     assert large <= 1.2 * small + 50, (small, large)
+
+
+def test_sync_refuses_a_transcript_that_covers_part_of_the_speech(tmp_path):
+    text = "the time is now quarter to ten in the morning"
+    spoken = imagehead.utterance_from_text(text)
+    wav = tmp_path / "take1.wav"
+    imagehead.speech.write_audio(wav, spoken.audio, spoken.sr)
+    one_line_error(run("sync", wav, "--text", "the", "-o", tmp_path / "t.json"), "--force")
+    assert not (tmp_path / "t.json").exists()
+    forced = run("sync", wav, "--text", "the", "--force", "-o", tmp_path / "t.json")
+    assert forced.exit_code == 0, forced.output
+    assert json.loads((tmp_path / "t.json").read_text())["frames"]

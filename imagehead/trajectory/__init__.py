@@ -22,7 +22,7 @@ from .targets import Targets, default_dominance, default_range, make_targets
 from .track import MAX_FPS, MAX_FRAMES, MIN_FPS, Track, frame_times, synthesize_track
 
 __all__ = ["ENGINES", "Engine", "EngineResult", "Option", "engine_names", "get_engine", "register_engine",
-           "DominanceEngine", "InterpolateEngine", "MAX_FPS", "MAX_FRAMES", "MIN_FPS", "Targets", "Track", "default_dominance",
-           "default_range", "dominance", "dominance_band", "dominance_blend", "dominance_weights", "frame_times",
-           "interpolate", "interpolate_band", "interpolate_weights", "make_targets", "sine_transition",
+           "DominanceEngine", "InterpolateEngine", "MAX_FPS", "MAX_FRAMES", "MIN_FPS", "Targets", "Track",
+           "default_dominance", "default_range", "dominance", "dominance_band", "dominance_blend", "dominance_weights",
+           "frame_times", "interpolate", "interpolate_band", "interpolate_weights", "make_targets", "sine_transition",
            "synthesize_track"]
