@@ -155,18 +155,13 @@ def synthesize(utterance, output, *, visemes=None, mesh=None, engine="dominance"
         warnings.simplefilter("ignore", FoldWarning)  # summarised below, once
         n = render_track(track, output, utterance=utterance, face=face, renderer=renderer, progress=progress,
                          sink=sink)
-    notes = []
     warning = renderer.fold_warning()
     if warning is not None:
         warnings.warn(warning, stacklevel=2)
-    relaxed = track.info.get("relaxed")
-    if relaxed is not None and (relaxed > 1).any():
-        notes.append("acceleration bound raised x" + ", x".join(f"{r:.2f}" for r in relaxed)
-                     + " to meet the ranges (the articulation asked for could not reach every target)")
     pixels = sink.consumes == "pixels"
     return Summary(Path(output), sink.kind, n, track.fps, n / track.fps, (width, height) if pixels else None,
                    track.engine, len(utterance), time.perf_counter() - started, folds=len(renderer.folds),
-                   notes=tuple(notes))
+                   notes=track.notes())
 
 
 def _check_early(output, options, inputs):

@@ -41,7 +41,7 @@ def plot(source, audio, text, tts, voice, rate, tier, alphabet, fps, output, com
     ranges = None
     if track.targets.lower is not None and track.engine == "constrained":
         ranges = np.stack([track.targets.lower, track.targets.upper], axis=2)
-    if track.relaxed is not None and np.any(track.relaxed > 1):
-        report(f"imagehead: note: gamma raised x{', x'.join(f'{r:.2f}' for r in track.relaxed)} to meet the ranges")
+    for note in track.notes():
+        report(f"imagehead: note: {note}")
     plot_track(track, track.targets, utterance, output, n_components=components, visemes=visemes, ranges=ranges)
     report(f"{len(track)} frames, {len(track.targets)} targets, {track.engine} -> {output}")

@@ -212,12 +212,8 @@ def check_output(path, mode="image", inputs=()):
     if sink.sequence and _is_sequence(text) and os.path.lexists(text.rstrip("/" + os.sep)) and not _is_dir(
             text.rstrip("/" + os.sep)):
         raise InputError(f"cannot write frames into {text!r}: it is a file, not a directory")
-    check_not_input(sink.outputs(text), inputs)
-    if sink.sequence:
-        directory, _ = _sequence_parts(text)
-        for source in inputs:
-            if source is not None and Path(source).is_dir() and directory.exists() and _same_file(directory, source):
-                raise InputError(f"cannot write frames into the input folder {str(source)!r}; choose another")
+    outputs = sink.outputs(text) + ([_sequence_parts(text)[0]] if sink.sequence else [])
+    check_not_input(outputs, inputs)
     return sink
 
 

@@ -9,6 +9,7 @@ and it is usable everywhere an engine name is: :func:`imagehead.animate`,
 ``--engine`` on every command, the track and cue sinks.
 """
 
+import abc
 import math
 from dataclasses import dataclass
 
@@ -81,8 +82,8 @@ class EngineResult:
     info: dict
 
 
-class Engine:
-    """Base of every trajectory engine; subclasses fill in the name, options and trajectory.
+class Engine(abc.ABC):
+    """Base of every trajectory engine; subclasses give the name, options and trajectory.
 
     The default :meth:`weights` gives every target its normalised dominance
     (eq. 5.2, averaged over components): the share engines without a blend
@@ -93,9 +94,9 @@ class Engine:
     options = ()
     description = ""
 
+    @abc.abstractmethod
     def trajectory(self, times, targets, model, **options):
         """Return an :class:`EngineResult` for frame `times` (seconds) over `targets`."""
-        raise NotImplementedError(f"engine {self.name!r} has no trajectory")
 
     def weights(self, times, targets):
         """Each target's share of a block of frames, as a band of targets.

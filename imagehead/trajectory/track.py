@@ -49,6 +49,15 @@ class Track:
         """Constrained engine: the factor each component's bound was raised by (1: not at all), else None."""
         return self.info.get("relaxed")
 
+    def notes(self):
+        """Return what the engine reported that a user should know, as sentences."""
+        relaxed = self.relaxed
+        if relaxed is None or not (np.asarray(relaxed) > 1).any():
+            return ()
+        factors = ", x".join(f"{r:.2f}" for r in relaxed)
+        return (f"acceleration bound raised x{factors} to meet the ranges "
+                "(the articulation asked for could not reach every target)",)
+
     def geometry(self, frames=None):
         """Return landmark positions, ``(n_frames, n_points, n_dims)``, for all or some frames."""
         params = self.params if frames is None else self.params[frames]
@@ -77,13 +86,8 @@ class Track:
         targets' shares of eq. (6.1). Dense: for long tracks use
         :meth:`grouped_weights`, which works a block at a time.
         """
-        frames = slice(None) if frames is None else frames
-        times = self.times[frames]
-        out = np.zeros((len(times), len(self.targets)))
-        for start in range(0, len(times), WEIGHT_BLOCK):
-            first, band = get_engine(self.engine).weights(times[start:start + WEIGHT_BLOCK], self.targets)
-            out[start:start + WEIGHT_BLOCK, first:first + band.shape[1]] = band
-        return out
+        every = range(len(self.targets))
+        return self.grouped_weights(every, every, frames)
 
     def grouped_weights(self, groups, names, frames=None):
         """Return the frames' target weights summed by group: ``(n_frames, len(names))``.
