@@ -38,6 +38,24 @@ def grid_dir():
     return GRID
 
 
+GRID_CLIPS = {"swwp2s": "set white with p two soon", "pwij3p": "place white in j three please"}
+
+
+@pytest.fixture(scope="session")
+def captured(tmp_path_factory):
+    """``imagehead capture`` on both GRID clips: (the set's directory, the CLI's result). A set of real photographs."""
+    from click.testing import CliRunner
+
+    from imagehead.cli import main
+
+    out = tmp_path_factory.mktemp("capture") / "speaker"
+    args = ["capture", *[str(GRID / f"{clip}.mpg") for clip in GRID_CLIPS]]
+    for text in GRID_CLIPS.values():
+        args += ["--text", text]
+    result = CliRunner().invoke(main, [*args, "-o", str(out)])
+    return out, result
+
+
 @pytest.fixture
 def face(tmp_path):
     """A copy of the bundled sample viseme set that a test may change."""

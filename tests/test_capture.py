@@ -10,19 +10,9 @@ import imagehead
 from imagehead.capture import read_capture
 from imagehead.cli import main
 
-from .conftest import GRID
+from .conftest import GRID, GRID_CLIPS
 
-CLIPS = {"swwp2s": "set white with p two soon", "pwij3p": "place white in j three please"}
-
-
-@pytest.fixture(scope="module")
-def captured(tmp_path_factory):
-    out = tmp_path_factory.mktemp("capture") / "speaker"
-    args = ["capture", *[str(GRID / f"{clip}.mpg") for clip in CLIPS]]
-    for text in CLIPS.values():
-        args += ["--text", text]
-    result = CliRunner().invoke(main, [*args, "-o", str(out)])
-    return out, result
+CLIPS = GRID_CLIPS
 
 
 def test_capture_makes_a_set_that_loads_and_says_what_it_filled(captured):
@@ -70,7 +60,6 @@ def test_the_eyes_closed_image_is_the_rest_image_with_the_blinks_eyes(captured):
     assert np.array_equal(v.geometry("eyes_closed"), v.geometry("rest"))
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on real photographs too: issue 12
 def test_the_captured_set_says_bob_bought_a_map_with_closed_lips(captured, tmp_path):
     out, _ = captured
     v = imagehead.load_visemes(out)
@@ -110,7 +99,6 @@ def test_capture_refuses_bad_requests(tmp_path, captured):
     assert not (tmp_path / "a").exists() and not (tmp_path / "c").exists()
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds: issue 12
 def test_the_kept_motion_drives_another_face_from_its_silences(captured, tmp_path):
     out, _ = captured
     motion = out / "motion" / "swwp2s.csv"

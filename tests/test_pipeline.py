@@ -177,7 +177,6 @@ def test_exr_frames_hold_zero_to_one(tmp_path):
     assert pixels.max() > 0.5  # the face is there, not black
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_exr_and_tiff_frames_are_byte_identical_between_runs(tmp_path):
     for run_dir in ("a", "b"):
         (tmp_path / run_dir).mkdir()

@@ -224,7 +224,6 @@ def test_each_frame_is_its_nearest_image_alone_and_a_wavering_mouth_does_not_fli
     assert len(one) == 2 and one.times[1] > one.times[0]
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")
 def test_render_motion_opens_and_closes_the_mouth_where_the_motion_does(tmp_path, visemes):
     motion = tmp_path / "take.csv"
     write_capture(make_capture(visemes, shape=bend, lost=(20,)), motion)
@@ -241,7 +240,6 @@ def test_render_motion_opens_and_closes_the_mouth_where_the_motion_does(tmp_path
     assert dark[list(CLOSED)].max() < 0.03 * dark.max() and dark[list(REST)].max() < 0.03 * dark.max()
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")
 def test_render_motion_with_audio_and_other_outputs(tmp_path, visemes):
     motion = tmp_path / "take.json"
     write_capture(make_capture(visemes), motion)
@@ -268,7 +266,6 @@ def test_render_motion_with_audio_and_other_outputs(tmp_path, visemes):
     assert not (tmp_path / "x.mp4").exists() and not (tmp_path / "x.tsv").exists()
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")
 def test_the_sound_of_the_captured_video_goes_into_the_render(tmp_path, visemes):
     # A GRID clip lasts 3 s at 25 fps: a capture of as many frames, with the clip as its audio.
     script = (("rest", "rest", 20), ("rest", "open", 5), ("open", "open", 20), ("open", "rest", 5), ("rest", "rest", 25))

@@ -7,8 +7,6 @@ import imagehead
 from imagehead.render import FrameRenderer
 from imagehead.visemes.images import read_image
 
-pytestmark = pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds: issue 12
-
 TIMINGS = ("0 2000000 sil\n2000000 2800000 b\n2800000 5000000 aa\n5000000 5600000 m\n5600000 7000000 uw\n"
            "7000000 17000000 sp\n17000000 17800000 p\n17800000 20000000 iy\n20000000 24000000 sil\n")
 

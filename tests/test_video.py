@@ -46,9 +46,7 @@ def psnr(a, b):
 @pytest.fixture(scope="module")
 def say_video(tmp_path_factory):
     out = tmp_path_factory.mktemp("say") / "t.mp4"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FoldWarning)  # folds on the sample face: issue 12
-        summary = imagehead.say(SENTENCE, out)
+    summary = imagehead.say(SENTENCE, out)  # a fold would fail it: warnings are errors
     return out, summary
 
 
@@ -72,7 +70,6 @@ def mouth_box(v):
     return slice(int(y0), int(y1)), slice(int(x0), int(x1))
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_the_mouth_moves_closes_on_bilabials_and_rests_in_pauses(tmp_path):
     v = imagehead.load_visemes()
     u = imagehead.utterance_from_text("Bob bought a map. Maybe.")
@@ -96,7 +93,6 @@ def test_the_mouth_moves_closes_on_bilabials_and_rests_in_pauses(tmp_path):
         assert psnr(middle[rows, cols], rest[rows, cols]) > 32
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
     # Phone centres on frame times (25 fps): aa at 0.40 s (frame 10), uw at 0.88 s (frame 22).
     timings = tmp_path / "t.lab"
@@ -121,7 +117,6 @@ def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
         assert psnr(decoded[frame][face] @ luma, expected @ luma) >= 40, label
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_frames_are_deterministic(tmp_path):
     first, second = tmp_path / "a", tmp_path / "b"
     u = imagehead.utterance_from_text("hello bob")
@@ -155,7 +150,6 @@ def test_other_sinks(tmp_path):
     assert header[:3] == ["frame", "time", "b1"] and "chin_y" in header
 
 
-@pytest.mark.filterwarnings("ignore::imagehead.render.FoldWarning")  # folds on the sample face: issue 12
 def test_any_fps_and_size(tmp_path):
     out = tmp_path / "f.mp4"
     summary = imagehead.say("hello", out, fps=30, size=200)
@@ -238,20 +232,37 @@ def test_cli_bad_input(tmp_path, args, message):
     assert not list(tmp_path.iterdir())
 
 
-def test_folds_are_reported_with_frame_and_viseme_pair(tmp_path):
-    import warnings
+def folding_set(tmp_path):
+    """The sample face with its open viseme's left cheek point dragged across the mouth corner: warps must fold."""
+    import json
+    import shutil
 
-    from imagehead.render import FoldWarning
+    from imagehead.visemes import sample_visemes_path
+
+    root = tmp_path / "folding"
+    shutil.copytree(sample_visemes_path(), root)
+    manifest = json.loads((root / "visemes.json").read_text())
+    names = [entry["name"] for entry in manifest["landmarks"]]
+    entry = next(v for v in manifest["visemes"] if v["label"] == "open")
+    corner = entry["points"][names.index("mouth_corner_r")]
+    entry["points"][names.index("cheek_l")] = [corner[0] + 12, corner[1] + 4]
+    (root / "visemes.json").write_text(json.dumps(manifest))
+    return root
+
+
+def test_folds_are_reported_with_frame_and_viseme_pair(tmp_path):
+
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        summary = imagehead.say("Bob bought a map.", tmp_path / "b.json")  # a track: no warps, no folds
-        assert not [w for w in caught if issubclass(w.category, FoldWarning)] and summary.folds == 0
         summary = imagehead.say("Bob bought a map.", tmp_path / "b.mp4", size=256)
+        assert not [w for w in caught if issubclass(w.category, FoldWarning)] and summary.folds == 0
+        summary = imagehead.say("Bob bought a map.", tmp_path / "c.mp4", visemes=folding_set(tmp_path), size=256)
     folds = [w for w in caught if issubclass(w.category, FoldWarning)]
     assert len(folds) == 1 and summary.folds >= 1
-    assert re.search(r"\d+ frame\(s\) fold the image; the worst is frame \d+, between visemes '\w+' and '\w+'",
+    assert re.search(r"\d+ frame\(s\) fold the image; the worst is frame \d+, between visemes '\w+'( and '\w+')?",
                      str(folds[0].message))
+    assert "'open'" in str(folds[0].message)
 
 
 def test_the_installed_command_finds_the_sample_face(tmp_path):

@@ -120,7 +120,8 @@ def move_point_outside(data):
 
 
 def coincide(data):
-    data["visemes"][3]["points"][idx("upper_inner_r")] = list(data["visemes"][3]["points"][idx("inner_corner_r")])
+    # An outer-lip point on an inner-lip one: only two inner-lip points may coincide (closed lips).
+    data["visemes"][3]["points"][idx("upper_outer_r1")] = list(data["visemes"][3]["points"][idx("upper_inner_r")])
 
 
 def duplicate_label(data):
@@ -158,7 +159,7 @@ def bad_dominance(data):
 @pytest.mark.parametrize(("change", "message"), [
     (remove_second_point, r"visemes\[1\]\.points: 51 points, the landmarks list has 52 \(viseme 'bilabial'\)"),
     (move_point_outside, r"landmark 'lower_outer_r2' at \(600, 10\) is outside the 512x512 image"),
-    (coincide, r"landmarks 'upper_inner_r' and 'inner_corner_r' coincide"),
+    (coincide, r"landmarks 'upper_outer_r1' and 'upper_inner_r' coincide"),
     (duplicate_label, "duplicate viseme label 'rest'"),
     (unknown_viseme_phone, r"phone 'p' is mapped to viseme 'MBP', which the set does not have"),
     (one_viseme, "needs at least two visemes, this one has 1"),

@@ -13,6 +13,7 @@ import click
 
 from .. import __version__
 from ..errors import ImageheadError
+from .align_cmd import align
 from .capture_cmd import capture
 from .cues_cmd import cues
 from .fit_cmd import fit
@@ -89,6 +90,7 @@ def main(ctx, verbose, quiet):
         logger.addHandler(handler)
 
 
-for command in (say_command, sync_command, render_command, phones, cues, label, inspect, plot, fit, capture):
+for command in (say_command, sync_command, render_command, phones, cues, label, inspect, plot, fit, capture,
+                align):
     main.add_command(command)
 main.add_command(track)

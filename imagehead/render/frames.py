@@ -31,12 +31,15 @@ import numpy as np
 
 from ..errors import InputError
 from ..warp import DEFAULT_STEP, FastField, RBFWarp, Window, jacobian_min
+from .layers import MOVING_GROUPS, LipMesh, MouthInterior, close_lips, lip_pairs, polygon_mask, region_weights
 
 __all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size", "MAX_SIZE"]
 
 _INVISIBLE = 0.5 / 255
 HOLD_PX = 1e-3
 """Output pixels: a frame whose landmarks moved less than this from the last (same images) is the last again."""
+LIP_BLEND_PX = 3.0
+"""Pixels inside the outer lip contour over which the smooth warp hands over to the lip mesh."""
 MAX_SIZE = 8192
 """Largest output side in pixels (8K): a frame of it is 200 MB as RGB, a warp field 512 MB."""
 
@@ -52,6 +55,31 @@ def blend_weight(params, first, second):
     if length2 == 0.0:
         return 0.0
     return float(np.clip((np.asarray(params) - first) @ step / length2, 0.0, 1.0))
+
+
+def _distinct(centres, values, tolerance=0.25):
+    """Merge centres closer than `tolerance` px (a closure labelled on one pixel): one centre, the values' mean.
+
+    A smooth warp cannot send one point two ways; the closed lips' two
+    points become one, which goes to the middle of where the two go.
+    """
+    d = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))
+    close = np.triu(d < tolerance, 1)
+    if not close.any():
+        return centres, values
+    keep = np.ones(len(centres), dtype=bool)
+    values = values.copy()
+    for i, j in np.argwhere(close):
+        if keep[i] and keep[j]:
+            values[:, i] = (values[:, i] + values[:, j]) / 2
+            keep[j] = False
+    return centres[keep], values[:, keep]
+
+
+def _clip_box(lo, hi, origin, size):
+    """Integer box [lo, hi) clipped to the area of `size` starting at `origin`."""
+    x0, y0 = origin
+    return (int(max(lo[0], x0)), int(max(lo[1], y0)), int(min(hi[0], x0 + size[0])), int(min(hi[1], y0 + size[1])))
 
 
 class FoldWarning(UserWarning):
@@ -144,6 +172,30 @@ class FrameRenderer:
         self._visemes = visemes
         self._images = {}
         self.folds = []  # (frame, labels, smallest Jacobian) of every warp that folds
+        # The layers (see .layers): the base, the face region, the lip mesh and the interior.
+        self.base = visemes.rest
+        groups = np.array(visemes.groups)
+        face = self._moving & np.isin(groups, MOVING_GROUPS)
+        self._face = face if face.any() else self._moving
+        rest = self.geometries[self.base][self._face]
+        # Around the jaw the region reaches 7% of the face's width (plus a few
+        # pixels): the outline's bulge between landmarks and the shadow the chin
+        # casts on the neck move with the jaw; beyond, neck, collar and
+        # background are the base's, unmoved.
+        width = float(np.ptp(rest[:, 0]))
+        self.margin, self.region_feather = 0.03 * width + 2.0, 0.04 * width + 2.0
+        self.mesh = LipMesh.for_set(visemes.names, list(self.geometries.values()))
+        self.interior = None
+        # The teeth only place the interior layer: they are not skin, and do not pull the warp.
+        self._centres = groups != "teeth"
+        self._pairs, self._corners = lip_pairs(visemes.names), None
+        if self.mesh is not None:
+            # The lips' inner contour is the mesh's: the smooth warp leaves it out, so two
+            # inner points a pixel apart never pull the field two ways (the fold of eq. 6.2's warps).
+            self._centres &= groups != "inner_lip"
+            self.interior = MouthInterior(visemes.names, self.geometries, self.image, self.mesh)
+            names = list(visemes.names)
+            self._corners = (names.index("inner_corner_l"), names.index("inner_corner_r"))
 
     def regions(self, geometry):
         """Return boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
@@ -176,46 +228,106 @@ class FrameRenderer:
             self._images[label] = np.ascontiguousarray(pixels)
         return self._images[label]
 
-    def warp_images(self, labels, geometry, *, frame=None):
+    def warp_images(self, labels, geometry, *, frame=None, box=None):
         """Warp the images of `labels` so their landmarks land on `geometry` (output pixel-centre coordinates).
 
         The warps share their centres (the frame's geometry), so one solve
-        and one set of kernel evaluations serve all of them.
+        and one set of kernel evaluations serve all of them. With a lip mesh
+        the lips are mapped piecewise-affinely (:class:`~.layers.LipMesh`)
+        and the smooth warp, without the inner-lip points, does the rest;
+        the two maps are blended over a few pixels inside the outer lip
+        contour, where they agree.
+
+        Parameters
+        ----------
+        labels : list of str
+        geometry : (n, 2) ndarray
+        frame : int, optional
+            The frame's index, for the fold report.
+        box : (x0, y0, x1, y1), optional
+            Return only this part of each warped image (what a frame shows
+            of them): less to remap and copy. Default: whole images.
 
         Returns
         -------
         images : list of ndarray
         folded : list of bool
-            Whether each image's warp folds.
+            Whether each image's warp folds where the frame shows it:
+            outside the mouth opening, which the interior layer covers.
         """
-        out = [self.image(label) if np.array_equal(self.geometries[label], geometry) else None for label in labels]
+        bx0, by0, bx1, by1 = box if box is not None else (0, 0, self.width, self.height)
+        out = [self.image(label)[by0:by1, bx0:bx1] if np.array_equal(self.geometries[label], geometry) else None
+               for label in labels]
         todo = [k for k, image in enumerate(out) if image is None]
         folded = [False] * len(labels)
         if not todo:
             return out, folded
+        sources = [self.geometries[labels[k]] for k in todo]
+        centres, values = _distinct(geometry[self._centres], np.stack([g[self._centres] for g in sources]))
         # The backward maps: for each output pixel, where to read in each source.
-        warp = RBFWarp.from_estimate(geometry, np.stack([self.geometries[labels[k]] for k in todo]),
-                                     kernel=self.kernel)
+        warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
         moving, lips = self.regions(geometry)
         fast = FastField(warp, self.width, self.height, step=self.step, window=Window(moving, self.feather,
-                         self.width, self.height), fine_region=lips, fine_step=self.fine_step, exact_at=geometry)
+                         self.width, self.height), fine_region=lips, fine_step=self.fine_step, exact_at=centres)
         fields, (x0, y0) = fast.active_maps()
         fields = [fields] if len(todo) == 1 else fields
+        smooth_only = None
+        if self.mesh is not None:
+            smooth_only = self._lip_maps(geometry, sources, fields, (x0, y0))
         if self.check_folds:
-            determinants = jacobian_min(fast, per_warp=True)
+            determinants = jacobian_min(fast, per_warp=True, where=smooth_only)
+            if self.mesh is not None:
+                flips = [self.mesh.flipped(g).any() for g in [geometry, *sources]]
+                determinants = np.where(np.array(flips[1:]) | flips[0], np.minimum(determinants, -1.0),
+                                        determinants)
             for k, det in zip(todo, determinants, strict=True):
                 folded[k] = bool(det <= 0)
             if determinants.min() <= 0:
                 self.folds.append((frame, tuple(labels), float(determinants.min())))
+        height, width = fields[0].shape[:2]
+        # Outside the window nothing moves: only the active area (within the box) is remapped.
+        ax0, ay0, ax1, ay1 = max(x0, bx0), max(y0, by0), min(x0 + width, bx1), min(y0 + height, by1)
         for k, field in zip(todo, fields, strict=True):
-            # Outside the window nothing moves: only the active area is remapped.
             image = self.image(labels[k])
-            warped = image.copy()
-            height, width = field.shape[:2]
-            warped[y0:y0 + height, x0:x0 + width] = cv2.remap(image, field, None, cv2.INTER_LINEAR,
-                                                              borderMode=cv2.BORDER_REPLICATE)
+            warped = image[by0:by1, bx0:bx1].copy()
+            if ax1 > ax0 and ay1 > ay0:
+                warped[ay0 - by0:ay1 - by0, ax0 - bx0:ax1 - bx0] = cv2.remap(
+                    image, field[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0], None, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE)
             out[k] = warped
         return out, folded
+
+    def _lip_maps(self, geometry, sources, fields, origin):
+        """Put the lip mesh's maps into the smooth fields, in place; return where the smooth field shows.
+
+        Inside the frame's outer lip contour the mesh maps; over its last
+        :data:`LIP_BLEND_PX` pixels the two are blended, so the lip outline
+        shows no seam.
+        """
+        x0, y0 = origin
+        height, width = fields[0].shape[:2]
+        outer = self.mesh.outer_polygon(geometry)
+        box = _clip_box(np.floor(outer.min(axis=0)) - 1, np.ceil(outer.max(axis=0)) + 2, origin, (width, height))
+        inside = (polygon_mask(outer, box, antialias=False) > 0).astype(np.uint8)
+        depth = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        maps, covered = self.mesh.maps(geometry, sources, box)
+        share = np.where(covered, np.clip(depth / LIP_BLEND_PX, 0.0, 1.0), 0.0).astype(np.float32)[..., None]
+        bx0, by0, bx1, by1 = box
+        for field, lip in zip(fields, maps, strict=True):
+            region = field[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0]
+            region += (lip - region) * share
+        mesh_only = share[..., 0] >= 1.0
+
+        def smooth_shows(points):
+            """Cells whose centre the smooth field draws: not deep inside the lips."""
+            px = np.round(points[:, 0]).astype(int) - bx0
+            py = np.round(points[:, 1]).astype(int) - by0
+            inside_box = (px >= 0) & (px < bx1 - bx0) & (py >= 0) & (py < by1 - by0)
+            hidden = np.zeros(len(points), dtype=bool)
+            hidden[inside_box] = mesh_only[py[inside_box], px[inside_box]]
+            return ~hidden
+
+        return smooth_shows
 
     def fold_warning(self):
         """Return a :class:`FoldWarning` summarising the folds seen so far, or None."""
@@ -249,24 +361,56 @@ class FrameRenderer:
             return [(second, 1.0)]
         return [(first, 1.0 - alpha), (second, alpha)]
 
-    def frame(self, track, index):
-        """Render frame `index` of `track`: its images warped onto its geometry and blended."""
+    def frame_geometry(self, track, index):
+        """Return the geometry frame `index` is drawn with, in output pixel-centre coordinates.
+
+        The track's, with lips that a trajectory overshoot would pass through
+        each other put together (:func:`~.layers.close_lips`).
+        """
         geometry = self.to_pixels(track.geometry(index))
+        if self._corners is not None:
+            geometry = close_lips(geometry, self._pairs, self._corners)
+        return geometry
+
+    def frame(self, track, index):
+        """Render frame `index` of `track`: the face layer (its images warped and blended) over the base."""
+        geometry = self.frame_geometry(track, index)
         mix = self.frame_mix(track, index)
-        images, folded = self.warp_images([label for label, _ in mix], geometry, frame=index)
-        if len(images) == 1:
-            return images[0]
-        (_, a_weight), (_, alpha) = mix
-        a, b = images
-        # A warp that folds shows as a smudge where the image tears; when the
-        # other image carries most of the frame, show that one alone.
-        if folded[0] and not folded[1] and alpha > 0.5:
-            return b
-        if folded[1] and not folded[0] and alpha < 0.5:
-            return a
-        if a.dtype == np.uint8:
-            return cv2.addWeighted(a, a_weight, b, alpha, 0.0)
-        return a_weight * a + alpha * b
+        weights, (x0, y0, x1, y1) = self.region(geometry)
+        crops, folded = self.warp_images([label for label, _ in mix], geometry, frame=index, box=(x0, y0, x1, y1))
+        if len(mix) == 2:
+            alpha = mix[1][1]
+            # A warp that folds shows as a smudge where the image tears; when the
+            # other image carries most of the frame, show that one alone.
+            if folded[0] and not folded[1] and alpha > 0.5:
+                mix, crops = [(mix[1][0], 1.0)], crops[1:]
+            elif folded[1] and not folded[0] and alpha < 0.5:
+                mix, crops = [(mix[0][0], 1.0)], crops[:1]
+        if len(mix) == 1:
+            face = crops[0].copy()
+        elif crops[0].dtype == np.uint8:
+            face = cv2.addWeighted(crops[0], mix[0][1], crops[1], mix[1][1], 0.0)
+        else:
+            face = mix[0][1] * crops[0] + mix[1][1] * crops[1]
+        if self.interior is not None:
+            self.interior.draw(face, geometry, mix, origin=(x0, y0))
+        out = self.image(self.base).copy()
+        # The face layer over the base: cv2.blendLinear weighs per pixel, in C.
+        out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
+        return out
+
+    def region(self, geometry):
+        """Return the face layer's mask for a frame of `geometry`: ``(weights, (x0, y0, x1, y1))``.
+
+        Around the moving landmarks of the frame and of the base: the frame's
+        face, and the base's where the frame's jaw is above it (the base's
+        chin must not show below the frame's). Outside, every pixel is the
+        base's. The margin covers the face's outline bulging between its
+        landmarks; no more, so that what is behind the jaw (neck, collar,
+        background) comes from the base, unmoved.
+        """
+        points = np.vstack([geometry[self._face], self.geometries[self.base][self._face]])
+        return region_weights(points, self.width, self.height, margin=self.margin, feather=self.region_feather)
 
     def held_frames(self, track):
         """Return which frames look as the one before them: a held pose (same images, no landmark moved).

@@ -2,7 +2,19 @@
 
 from .images import image_size, read_image, write_image
 from .maps import MAPS, VISEME_SETS, default_viseme, phone_to_viseme_map
-from .template import CONTOURS, GROUPS, LANDMARKS, landmark_names
+from .register import (
+    AlignReport,
+    align_visemes,
+    apply_exposure,
+    estimate_similarity,
+    exposure_correction,
+    match_exposure,
+    moving_region,
+    register_image,
+    register_landmarks,
+    transform_points,
+)
+from .template import CONTOURS, GROUPS, LANDMARKS, OPTIONAL_LANDMARKS, landmark_names
 from .vset import (
     SCHEMA,
     SCHEMA_VERSION,
@@ -14,7 +26,8 @@ from .vset import (
     validate_manifest,
 )
 
-__all__ = ["CONTOURS", "GROUPS", "LANDMARKS", "MAPS", "SCHEMA", "SCHEMA_VERSION", "VISEME_SETS", "VisemeSet",
-           "default_viseme", "image_size", "landmark_names", "load_visemes", "phone_to_viseme_map",
-           "read_image", "read_manifest", "sample_visemes_path", "save_visemes", "validate_manifest",
-           "write_image"]
+__all__ = ["CONTOURS", "GROUPS", "LANDMARKS", "MAPS", "OPTIONAL_LANDMARKS", "SCHEMA", "SCHEMA_VERSION", "VISEME_SETS",
+           "AlignReport", "VisemeSet", "align_visemes", "apply_exposure", "default_viseme", "estimate_similarity",
+           "exposure_correction", "image_size", "landmark_names", "load_visemes", "match_exposure", "moving_region",
+           "phone_to_viseme_map", "read_image", "read_manifest", "register_image", "register_landmarks",
+           "sample_visemes_path", "save_visemes", "transform_points", "validate_manifest", "write_image"]

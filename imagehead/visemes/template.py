@@ -6,13 +6,20 @@ places them on a new photograph. Groups say what a point follows: anchors
 and cheekbones, eyes, brows, nose) are fixed, so warps keep the head and the
 background still; the jaw, cheeks and lips move.
 
+Optional landmarks, not in the default template, may be added to a set's
+manifest: ``upper_teeth`` and ``lower_teeth`` (group ``"teeth"``, not fixed),
+the cutting edges of the upper and lower incisors at the middle of the mouth.
+Where a set has them, the mouth interior can place the teeth by them (the
+upper teeth move with the skull, the lower with the jaw); a set without them
+works as before. See :data:`OPTIONAL_LANDMARKS`.
+
 Left and right are the image's (the viewer's), not the subject's.
 """
 
-__all__ = ["LANDMARKS", "GROUPS", "CONTOURS", "landmark_names"]
+__all__ = ["LANDMARKS", "OPTIONAL_LANDMARKS", "GROUPS", "CONTOURS", "landmark_names"]
 
-GROUPS = ("anchor", "outline", "eye", "brow", "nose", "jaw", "cheek", "outer_lip", "inner_lip")
-"""Landmark groups a viseme set may use."""
+GROUPS = ("anchor", "outline", "eye", "brow", "nose", "jaw", "cheek", "outer_lip", "inner_lip", "teeth")
+"""Landmark groups a viseme set may use (``"teeth"`` only for the optional :data:`OPTIONAL_LANDMARKS`)."""
 
 LANDMARKS = (
     # (name, group, fixed)
@@ -42,6 +49,13 @@ LANDMARKS = (
     ("lower_inner_mid", "inner_lip", False), ("lower_inner_l", "inner_lip", False),
 )
 """tuple of (name, group, fixed): the default template, 52 points."""
+
+OPTIONAL_LANDMARKS = (
+    ("upper_teeth", "teeth", False),  # cutting edge of the upper incisors, at the mouth's middle
+    ("lower_teeth", "teeth", False),  # cutting edge of the lower incisors, at the mouth's middle
+)
+"""tuple of (name, group, fixed): landmarks a set may add to the template (not fixed: both are
+hidden behind closed lips, and the lower teeth move with the jaw)."""
 
 CONTOURS = {
     "outer_lip": ("mouth_corner_l", "upper_outer_l2", "upper_outer_l1", "upper_outer_mid", "upper_outer_r1",

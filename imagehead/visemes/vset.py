@@ -21,9 +21,17 @@ Manifest (schema version 1)::
 Points are in pixels with the origin at the top-left corner of the top-left
 pixel, x to the right, y down. ``dominance`` values are scalars or lists with
 one value per shape component (thesis eq. 5.1).
+
+Fixed landmarks need not be at one pixel in every image: an image whose
+fixed facial landmarks (fixed, and not in the group ``"anchor"``) do not
+coincide with the rest image's is registered to it at load time by a
+similarity estimated on them (:mod:`.register`), and only what no similarity
+of the head explains is refused. Its exposure and white balance are matched
+to the rest image's on the region that does not move.
 """
 
 import json
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -32,20 +40,40 @@ from pathlib import Path
 import numpy as np
 
 from .._io import write_text_atomic
-from ..errors import InputError
+from ..errors import InputError, MissingDependencyError
 from ..speech.phoneset import PHONES
 from .images import image_bits, image_size, read_image
 from .maps import MAPS, phone_to_viseme_map
+from .register import (
+    apply_exposure,
+    exposure_correction,
+    invert_transform,
+    moving_region,
+    register_image,
+    register_landmarks,
+    registration_note,
+    transform_points,
+)
 from .template import GROUPS
 
 __all__ = ["VisemeSet", "load_visemes", "read_manifest", "save_visemes", "validate_manifest", "sample_visemes_path",
-           "SCHEMA", "SCHEMA_VERSION", "COINCIDENT_PX", "DOMINANCE_KEYS", "MAX_LANDMARKS", "MAX_MANIFEST_BYTES"]
+           "SCHEMA", "SCHEMA_VERSION", "COINCIDENT_PX", "FIXED_TOLERANCE_PX", "DOMINANCE_KEYS", "MAX_LANDMARKS",
+           "MAX_MANIFEST_BYTES"]
 
 SCHEMA = "imagehead.visemes"
 SCHEMA_VERSION = 1
 COINCIDENT_PX = 0.5
-"""Two landmarks of one image closer than this (pixels) are coincident: no warp can separate them."""
+"""Two landmarks of one image closer than this (pixels) are coincident: no warp can separate them.
+
+Except two of the inner lip: closed lips in a photograph put the upper and
+lower inner-lip points on one pixel, and that is the closure itself. And the
+teeth: hidden behind the lips they stand where the lips are in the picture,
+and they only place the mouth's interior, never pull a warp.
+"""
+CLOSURE_GROUP = "inner_lip"
+TEETH_GROUP = "teeth"
 FIXED_TOLERANCE_PX = 0.5
+"""A fixed landmark may stand this far (pixels) from the rest image's, after registration."""
 DOMINANCE_KEYS = ("alpha", "theta_back", "theta_fwd", "c")
 MAX_LANDMARKS = 1000
 """A set has at most this many landmarks (the default template has 52)."""
@@ -53,6 +81,8 @@ MAX_MANIFEST_BYTES = 64 * 2**20
 """A manifest file is at most this large (64 MiB)."""
 POINT_DECIMALS = 4
 """Points are saved rounded to 1e-4 px."""
+
+_LOG = logging.getLogger("imagehead.visemes")
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +118,12 @@ class VisemeSet:
         Label of the rest pose, used for silence.
     map_name : str
         The named map the phone map starts from.
+    transforms : dict of str to (2, 3) ndarray
+        Per viseme label, the similarity registering its image to the rest
+        image (``dst = A @ src + t``, manifest coordinates), for the images
+        whose fixed facial landmarks do not coincide with the rest image's;
+        absent for the others. :attr:`points` and :meth:`image` are
+        registered already.
     """
 
     root: Path
@@ -104,6 +140,9 @@ class VisemeSet:
     ranges: dict = field(default_factory=dict)
     rest: str = "rest"
     map_name: str = "default"
+    transforms: dict = field(default_factory=dict)
+    # Derived and read-only: the moving region, the rest pixels, each label's exposure fit.
+    _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def index(self, label):
         """Return the position of viseme `label` in :attr:`labels`.
@@ -125,8 +164,62 @@ class VisemeSet:
         return self.points[self.index(label)]
 
     def image(self, label):
-        """Read viseme `label`'s image as ``(height, width, 3)`` float32 in [0, 1]."""
-        return read_image(self.images[self.index(label)])
+        """Read viseme `label`'s image as ``(height, width, 3)`` float32 in [0, 1], registered and matched.
+
+        Registered to the rest image by its transform (:attr:`transforms`),
+        then its exposure matched to the rest image's on the static region
+        (:meth:`exposure`). An image that needs neither is returned exactly
+        as its file holds it.
+        """
+        pixels = self._registered(label)
+        correction = self.exposure(label)
+        return pixels if correction is None else apply_exposure(pixels, *correction)
+
+    def exposure(self, label):
+        """Return the per-channel ``(gain, offset)`` matching viseme `label` to the rest image, or None.
+
+        Fitted on the static region (outside :meth:`moving_region`, and where
+        a registered image shows its own pixels rather than its repeated
+        border) after registration; None for the rest image and for images
+        that already agree with it there
+        (:func:`~imagehead.visemes.register.exposure_correction`).
+        """
+        self.index(label)
+        key = ("exposure", label)
+        if key not in self._cache:
+            correction = None
+            if label != self.rest:
+                mask = ~self.moving_region()
+                if label in self.transforms:
+                    inside = register_image(np.ones((self.height, self.width), np.uint8), self.transforms[label])
+                    mask = mask & (inside == 1)
+                correction = exposure_correction(self._registered(label), self._rest_pixels(), mask)
+            self._cache[key] = correction
+        return self._cache[key]
+
+    def moving_region(self):
+        """Return the ``(height, width)`` bool mask of what moves (:func:`~imagehead.visemes.register.moving_region`).
+
+        Within a margin of the convex hull of every viseme's moving landmarks
+        (not fixed, not anchors); the rest of the image is the static region.
+        """
+        if "moving" not in self._cache:
+            moving = ~self.fixed & np.array([group != "anchor" for group in self.groups], dtype=bool)
+            region = moving_region(self.points[:, moving], (self.height, self.width))
+            region.flags.writeable = False
+            self._cache["moving"] = region
+        return self._cache["moving"]
+
+    def _registered(self, label):
+        pixels = read_image(self.images[self.index(label)])
+        return register_image(pixels, self.transforms[label]) if label in self.transforms else pixels
+
+    def _rest_pixels(self):
+        if "rest" not in self._cache:
+            pixels = self._registered(self.rest)
+            pixels.flags.writeable = False
+            self._cache["rest"] = pixels
+        return self._cache["rest"]
 
     def bits(self, label):
         """Bits per channel of viseme `label`'s image file (8 for ordinary PNG/JPEG)."""
@@ -295,21 +388,22 @@ def _name(names, k):
 
 
 def _check_landmarks(landmarks, problems):
-    """Check the landmark list; return each one's name (None where broken) and the fixed mask."""
+    """Check the landmark list; return each one's name (None where broken), the fixed mask and the groups."""
     if not isinstance(landmarks, list) or not landmarks:
         problems.append("landmarks: must be a non-empty list of {'name', 'group', 'fixed'} objects, "
                         f"got {_show(landmarks)}")
-        return None, None
+        return None, None, None
     if len(landmarks) > MAX_LANDMARKS:
         problems.append(f"landmarks: {len(landmarks)} landmarks, more than the {MAX_LANDMARKS} a set may have")
-        return None, None
-    names, fixed, seen = [], [], {}
+        return None, None, None
+    names, fixed, groups, seen = [], [], [], {}
     for i, entry in enumerate(landmarks):
         at = f"landmarks[{i}]"
         if not isinstance(entry, dict):
             problems.append(f"{at}: must be an object with a 'name', got {_show(entry)}")
             names.append(None)
             fixed.append(False)
+            groups.append(None)
             continue
         name = entry.get("name")
         if not isinstance(name, str) or not name:
@@ -327,9 +421,11 @@ def _check_landmarks(landmarks, problems):
         if not isinstance(group, str) or group not in GROUPS:
             problems.append(f"{at}.group: unknown group {_show(group)} for landmark {_show(name)}; "
                             f"known: {', '.join(GROUPS)}")
+            group = None
         names.append(name)
         fixed.append(is_fixed)
-    return names, np.array(fixed, dtype=bool)
+        groups.append(group)
+    return names, np.array(fixed, dtype=bool), groups
 
 
 def _image_problems(image, root, size):
@@ -361,7 +457,7 @@ def _image_problems(image, root, size):
     return []
 
 
-def _check_points(pts, names, size, at, about, problems):
+def _check_points(pts, names, groups, size, at, about, problems):
     """Check one viseme's points; return them as an (n, 2) array when they are usable, else None."""
     if not isinstance(pts, list):
         problems.append(f"{at}: must be a list of [x, y] pairs, one per landmark, got {_show(pts)}{about}")
@@ -390,7 +486,13 @@ def _check_points(pts, names, size, at, about, problems):
             problems.append(f"{at}[{k}]: landmark {_name(names, k)} at ({xy[k, 0]:g}, {xy[k, 1]:g}) is outside "
                             f"the {width}x{height} image{about}")
     distances = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    pairs = np.argwhere(np.triu(distances < COINCIDENT_PX, 1))
+    close = np.triu(distances < COINCIDENT_PX, 1)
+    if groups is not None:
+        closure = np.array([group == CLOSURE_GROUP for group in groups], dtype=bool)
+        close &= ~(closure[:, None] & closure[None, :])  # closed lips: the two inner lips on one pixel
+        teeth = np.array([group == TEETH_GROUP for group in groups], dtype=bool)
+        close &= ~(teeth[:, None] | teeth[None, :])
+    pairs = np.argwhere(close)
     for a, b in pairs[:_MAX_LISTED_PAIRS]:
         problems.append(f"{at}: landmarks {_name(names, a)} and {_name(names, b)} coincide ({distances[a, b]:.2f} px "
                         f"apart; they must be at least {COINCIDENT_PX} px apart){about}")
@@ -427,7 +529,7 @@ def _check_dominance(spec, at, about, problems):
             problems.append(f"{at}.{key}: {why}{about}")
 
 
-def _check_visemes(visemes, names, size, root, problems):
+def _check_visemes(visemes, names, groups, size, root, problems):
     """Check every viseme; return the labels (None where broken), usable points by index, phone overrides."""
     if not isinstance(visemes, list):
         problems.append(f"visemes: must be a list of viseme objects, got {_show(visemes)}")
@@ -453,7 +555,7 @@ def _check_visemes(visemes, names, size, root, problems):
                 seen[label] = i
         labels.append(label)
         problems.extend(f"{at}.image: {m}{about}" for m in _image_problems(entry.get("image"), root, size))
-        xy = _check_points(entry.get("points"), names, size, f"{at}.points", about, problems)
+        xy = _check_points(entry.get("points"), names, groups, size, f"{at}.points", about, problems)
         if xy is not None:
             points[i] = xy
         _check_phones(entry, at, about, label, overrides, problems)
@@ -466,23 +568,38 @@ def _check_visemes(visemes, names, size, root, problems):
     return labels, points, overrides
 
 
-def _check_fixed(names, fixed, points, problems):
-    """Check that fixed landmarks stand at one place in every viseme."""
+def _check_fixed(names, fixed, groups, points, base, problems):
+    """Check that fixed landmarks stand at one place in every viseme, once each image is registered to `base`'s."""
     if fixed is None or not fixed.any() or len(points) < 2:
         return
     order = sorted(points)
-    stack = np.array([points[i] for i in order])[:, fixed]
-    moves = np.hypot(*(stack - stack[:1]).transpose(2, 0, 1))  # (n_visemes, n_fixed)
+    b = order.index(base) if base in points else 0
+    stack = np.array([points[i] for i in order])
+    anchor = np.array([group == "anchor" for group in groups], dtype=bool)
+    missing = ""
+    try:
+        stack, transforms = register_landmarks(stack, fixed, anchor, base=b)
+    except MissingDependencyError as exc:  # checked as they stand, and the message says what would register them
+        transforms, missing = [None] * len(stack), f" ({exc})"
+    except InputError:  # fixed landmarks all on one point: their coincidence is reported already
+        transforms = [None] * len(stack)
+    moves = np.hypot(*(stack[:, fixed] - stack[b, fixed]).transpose(2, 0, 1))  # (n_visemes, n_fixed)
     for j in np.nonzero(moves.max(axis=0) > FIXED_TOLERANCE_PX)[0]:
         k = np.nonzero(fixed)[0][j]
-        other = order[int(np.argmax(moves[:, j]))]
-        problems.append(f"landmarks[{k}]: fixed landmark {_name(names, k)} moves by {moves[:, j].max():.2f} px "
-                        f"between visemes[{order[0]}] and visemes[{other}]; fixed points must be at the same "
-                        "place in every image (or mark it not fixed)")
+        w = int(np.argmax(moves[:, j]))
+        if transforms[w] is None:
+            problems.append(f"landmarks[{k}]: fixed landmark {_name(names, k)} moves by {moves[w, j]:.2f} px "
+                            f"between visemes[{order[b]}] and visemes[{order[w]}]; fixed points must be at the "
+                            f"same place in every image (or mark it not fixed){missing}")
+        else:
+            problems.append(f"landmarks[{k}]: fixed landmark {_name(names, k)} moves by {moves[w, j]:.2f} px "
+                            f"between visemes[{order[b]}] and visemes[{order[w]}] even after registering the "
+                            "images by a similarity of the head; fixed points must mark the same place of the "
+                            "face in every image (or mark it not fixed)")
 
 
 def _check_phone_map(data, labels, overrides, map_name, problems):
-    """Check 'phone_map' and 'rest' against the visemes."""
+    """Check 'phone_map' and 'rest' against the visemes; return the rest viseme's label."""
     known = [label for label in labels if label is not None]
     extra = data.get("phone_map", {})
     if not isinstance(extra, dict):
@@ -510,6 +627,7 @@ def _check_phone_map(data, labels, overrides, map_name, problems):
         rest = phone_to_viseme_map(map_name, {**usable, **overrides})["sil"]
     if not isinstance(rest, str) or (known and rest not in known):
         problems.append(f"rest: the rest viseme {_show(rest)} is not among the visemes ({', '.join(known)})")
+    return rest
 
 
 def validate_manifest(data, root=None):
@@ -558,12 +676,14 @@ def validate_manifest(data, root=None):
     if not isinstance(map_name, str) or map_name not in MAPS:
         problems.append(f"map: unknown map {_show(map_name)}; known: {', '.join(MAPS)}")
         map_name = None
-    names, fixed = _check_landmarks(data.get("landmarks"), problems)
+    names, fixed, groups = _check_landmarks(data.get("landmarks"), problems)
     real_root = os.path.realpath(root) if root is not None else None
-    labels, points, overrides = _check_visemes(data.get("visemes"), names, size, real_root, problems)
-    _check_fixed(names, fixed, points, problems)
-    _check_phone_map(data, labels, overrides, map_name, problems)
-    return problems
+    labels, points, overrides = _check_visemes(data.get("visemes"), names, groups, size, real_root, problems)
+    later = []  # the phone map's problems come after the fixed landmarks', but its rest viseme is needed first
+    rest = _check_phone_map(data, labels, overrides, map_name, later)
+    base = labels.index(rest) if isinstance(rest, str) and rest in labels else None
+    _check_fixed(names, fixed, groups, points, base, problems)
+    return problems + later
 
 
 def _problems_message(where, problems, prefix=""):
@@ -603,11 +723,23 @@ def _build(data, root):
     rest = data.get("rest", "rest" if "rest" in labels else phone_map["sil"])
     phone_map["sil"] = phone_map["sp"] = rest
     points = np.array(points)
+    anchor = np.array([group == "anchor" for group in groups], dtype=bool)
+    base = labels.index(rest)
+    points, registration = register_landmarks(points, fixed, anchor, base=base)
+    note = registration_note(registration, points, fixed, anchor, labels=labels, base=base)
+    if note:
+        _LOG.info("%s: %s", root, note)
+    transforms = {}
+    for label, matrix in zip(labels, registration, strict=True):
+        if matrix is not None:
+            matrix.flags.writeable = False
+            transforms[label] = matrix
     points.flags.writeable = False
     fixed.flags.writeable = False
     return VisemeSet(root=root, width=width, height=height, names=tuple(e["name"] for e in landmarks),
                      groups=groups, fixed=fixed, labels=tuple(labels), points=points, images=tuple(images),
-                     phone_map=phone_map, dominance=dominance, ranges=ranges, rest=rest, map_name=map_name)
+                     phone_map=phone_map, dominance=dominance, ranges=ranges, rest=rest, map_name=map_name,
+                     transforms=transforms)
 
 
 def load_visemes(path=None):
@@ -672,11 +804,23 @@ def _dumps(value, indent=0):
     return "[\n" + ",\n".join(pad + _dumps(item, indent + 1) for item in value) + "\n" + " " * indent + "]"
 
 
+def _manifest_points(visemes):
+    """Return a set's landmarks as its image files show them: each registration undone (anchors never moved)."""
+    if not visemes.transforms:
+        return visemes.points
+    anchor = np.array([group == "anchor" for group in visemes.groups], dtype=bool)
+    points = np.array(visemes.points)
+    for label, matrix in visemes.transforms.items():
+        k = visemes.index(label)
+        points[k, ~anchor] = transform_points(points[k, ~anchor], invert_transform(matrix))
+    return points
+
+
 def _manifest_of(visemes):
-    """Return the manifest data of a VisemeSet."""
+    """Return the manifest data of a VisemeSet, its points those of its image files (before registration)."""
     base = MAPS.get(visemes.map_name, {})
     entries = []
-    for label, image, xy in zip(visemes.labels, visemes.images, visemes.points, strict=True):
+    for label, image, xy in zip(visemes.labels, visemes.images, _manifest_points(visemes), strict=True):
         try:
             name = Path(image).relative_to(visemes.root).as_posix()
         except ValueError:

@@ -292,7 +292,7 @@ class FastField:
         return out[0] if self.n_warps == 1 else out
 
 
-def jacobian_min(grid, *, per_warp=False):
+def jacobian_min(grid, *, per_warp=False, where=None):
     """Return the smallest Jacobian determinant of ``x -> x + d(x)`` over a field's samples.
 
     Parameters
@@ -300,6 +300,10 @@ def jacobian_min(grid, *, per_warp=False):
     grid : FastField or one of its grids
     per_warp : bool
         Return one value per warp sharing the centres, not the overall minimum.
+    where : callable, optional
+        ``where(points)`` -> bool per ``(m, 2)`` cell centre: only those
+        cells count (the rest of the image is not shown from this warp).
+        Where no cell counts the result is +inf.
 
     A value <= 0 means the warp folds the image over itself there.
     """
@@ -310,6 +314,10 @@ def jacobian_min(grid, *, per_warp=False):
         d_dx = np.diff(g.samples, axis=1)[:-1] / (g.xs[1] - g.xs[0])
         d_dy = np.diff(g.samples, axis=0)[:, :-1] / (g.ys[1] - g.ys[0])
         det = (1 + d_dx[..., 0::2]) * (1 + d_dy[..., 1::2]) - d_dy[..., 0::2] * d_dx[..., 1::2]
-        per = det.reshape(-1, det.shape[-1]).min(axis=0)
+        det = det.reshape(-1, det.shape[-1])
+        if where is not None:
+            cx, cy = np.meshgrid((g.xs[:-1] + g.xs[1:]) / 2, (g.ys[:-1] + g.ys[1:]) / 2)
+            det = det[where(np.column_stack([cx.ravel(), cy.ravel()]))]
+        per = det.min(axis=0) if len(det) else np.full(det.shape[-1], np.inf)
         smallest = per if smallest is None else np.minimum(smallest, per)
     return smallest if per_warp else float(smallest.min())
