@@ -2,7 +2,7 @@
 
 from .shape import fit_shape_model
 from .speech.edges import trim_to_speech
-from .trajectory import TargetRules, make_targets, synthesize_track
+from .trajectory import TargetRules, get_engine, make_targets, synthesize_track
 from .visemes import load_visemes
 
 __all__ = ["animate", "shape_model"]
@@ -53,4 +53,6 @@ def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0
     if rules.trim:
         utterance = trim_to_speech(utterance)
     targets = make_targets(utterance, visemes, model, rules)
+    if get_engine(engine).needs_speech:
+        engine_options = {"utterance": utterance, "visemes": visemes, **engine_options}
     return synthesize_track(targets, model, fps=fps, engine=engine, **engine_options)

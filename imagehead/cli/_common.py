@@ -118,6 +118,9 @@ def _engine_flags():
             if option.type is bool:
                 flags.append(click.option(f"{flag}/--no-{option.name.replace('_', '-')}", option.name,
                                           default=option.default, show_default=True, help=owner))
+            elif option.type is str:
+                flags.append(click.option(flag, option.name, type=click.Path(exists=True, file_okay=False),
+                                          default=option.default, help=owner))
             else:
                 kind = click.FloatRange(option.low, option.high) if option.type is float else click.IntRange(
                     option.low, option.high)

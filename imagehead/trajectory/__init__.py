@@ -4,7 +4,7 @@ Engines live in a registry (:mod:`imagehead.trajectory.registry`): each has a
 name, the options it accepts, a trajectory and per-frame target weights.
 """
 
-from . import constrained  # noqa: F401 - registers the constrained engine
+from . import concatenate, constrained  # noqa: F401 - register the concatenate and constrained engines
 from .articulation import TargetRules
 from .engines import (
     DominanceEngine,

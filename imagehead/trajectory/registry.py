@@ -32,7 +32,7 @@ class Option:
     default : object
         Value when not given (None: the engine decides).
     help : str
-    type : {float, int, bool}
+    type : {float, int, bool, str}
     low, high : float, optional
         Inclusive bounds for numbers.
     cli : bool
@@ -52,6 +52,8 @@ class Option:
         """Return `value` converted to the option's type; InputError if it is not one or is out of range."""
         if value is None or not self.cli:
             return value
+        if self.type is str:
+            return str(value)
         if self.type is bool:
             if not isinstance(value, (bool, np.bool_)):
                 raise InputError(f"engine {engine!r}: {self.name}={value!r} must be True or False")
@@ -93,6 +95,8 @@ class Engine(abc.ABC):
     name = ""
     options = ()
     description = ""
+    needs_speech = False
+    """Whether :func:`imagehead.animate` passes the engine the ``utterance`` and ``visemes`` as options."""
 
     @abc.abstractmethod
     def trajectory(self, times, targets, model, **options):

@@ -51,12 +51,20 @@ class Track:
 
     def notes(self):
         """Return what the engine reported that a user should know, as sentences."""
+        notes = []
         relaxed = self.relaxed
-        if relaxed is None or not (np.asarray(relaxed) > 1).any():
-            return ()
-        factors = ", x".join(f"{r:.2f}" for r in relaxed)
-        return (f"acceleration bound raised x{factors} to meet the ranges "
-                "(the articulation asked for could not reach every target)",)
+        if relaxed is not None and (np.asarray(relaxed) > 1).any():
+            factors = ", x".join(f"{r:.2f}" for r in relaxed)
+            notes.append(f"acceleration bound raised x{factors} to meet the ranges "
+                         "(the articulation asked for could not reach every target)")
+        if "captured" in self.info:
+            units = self.info["units"]
+            lacking = self.info["fallback_phones"]
+            notes.append(f"{100 * self.info['captured']:.0f}% of the frames from captured motion, in "
+                         f"{sum(u['from'] is not None for u in units)} fragment(s) of {self.info['corpus']}"
+                         + (f"; the corpus lacks {', '.join(lacking)}: the dominance engine fills them" if lacking
+                            else ""))
+        return tuple(notes)
 
     def geometry(self, frames=None):
         """Return landmark positions, ``(n_frames, n_points, n_dims)``, for all or some frames."""

@@ -1,0 +1,251 @@
+"""Motion-based synthesis: concatenating fragments of captured motion (thesis 5.4, 6.4).
+
+Instead of approximating targets, the trajectory is made of fragments of a
+speaker's real movements (a :class:`~imagehead.capture.corpus.MotionCorpus`):
+
+1. **Unit selection** (table 5.2): from the first phone, the longest phone
+   sequence the corpus holds is taken, then the search starts again from
+   that unit's last phone, so consecutive units share a phone to blend
+   over. Among several fragments of one sequence the cheapest wins
+   (:func:`unit_cost`): phone timing most like the target's (sum of squared
+   duration differences), then the closest context.
+2. **Alignment and resampling** (5.4.2): a fragment's phone boundaries are
+   moved onto the target's (a piecewise-linear time warp, stretching and
+   squashing each phone), and the warped samples are interpolated by a
+   radial basis function through every sample (Appendix A.1.1, the cubic
+   kernel r^3 with a linear term: in one dimension the smoothest
+   interpolant) and read at the output frame times.
+3. **Blending** (5.4.3, eq. 5.21): over an interval around each join, a
+   fraction of the shortest phone long, ``F(t) = g(u) F_0(t) + (1 - g(u))
+   F_1(t)`` with ``g(u) = (1 + cos(pi u)) / 2``.
+
+A phone the corpus lacks altogether falls back to the dominance engine for
+its stretch, blended in the same way. The result is an ordinary
+:class:`~imagehead.trajectory.Track`, so every renderer and sink works.
+"""
+
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import RBFInterpolator
+
+from ..errors import InputError
+from .engines import dominance_blend
+from .registry import Engine, EngineResult, Option, register_engine
+
+__all__ = ["ConcatenateEngine", "select_units", "unit_cost", "align_fragment", "join_weight", "BLEND_SHARE"]
+
+BLEND_SHARE = 0.5
+"""A join's blend lasts this share of the utterance's shortest phone (thesis: "a fraction of the smallest
+phone-to-phone interval, to prevent large fragments dominating")."""
+CONTEXT_COST = 1e-3
+"""Cost (s^2, as the timing term) of each neighbouring phone that differs from the target's; a second
+neighbour counts a quarter. Timing decides between fragments first (10 ms of duration difference a phone
+is 1e-4 s^2), context where timings are alike."""
+
+
+def unit_cost(target, bounds, i, j, entry, k):
+    """Cost of fragment ``entry.phones[k:k + j - i + 1]`` for target phones ``i..j``.
+
+    Parameters
+    ----------
+    target : sequence of str
+        The target's phones.
+    bounds : (n + 1,) ndarray
+        The target's phone boundaries.
+    i, j : int
+        The unit's first and last target phone.
+    entry : CorpusEntry
+    k : int
+        The fragment's first phone in the entry.
+    """
+    n = j - i + 1
+    wanted = np.diff(bounds[i:j + 2])
+    have = np.diff(entry.bounds[k:k + n + 1])
+    cost = float(((wanted - have) ** 2).sum())
+    for distance, weight in ((1, 1.0), (2, 0.25)):
+        for mine, theirs in ((i - distance, k - distance), (j + distance, k + n - 1 + distance)):
+            ours = target[mine] if 0 <= mine < len(target) else None
+            other = entry.phones[theirs] if 0 <= theirs < len(entry.phones) else None
+            cost += CONTEXT_COST * weight * (ours != other)
+    return cost
+
+
+def select_units(target, bounds, corpus):
+    """Cover the target's phones with the fewest, longest corpus fragments (thesis table 5.2).
+
+    Parameters
+    ----------
+    target : sequence of str
+        Phones as units match them.
+    bounds : (n + 1,) ndarray
+    corpus : MotionCorpus
+
+    Returns
+    -------
+    list of (i, j, source)
+        Target phones ``i..j`` come from ``source = (entry index, phone
+        index)``, or from the fallback engine when ``source`` is None (a
+        phone the corpus lacks). Consecutive units of several phones share
+        their boundary phone.
+    """
+    n = len(target)
+    units, i, shared = [], 0, False
+    while i < n:
+        j = n - 1
+        found = []
+        while j > i:
+            found = corpus.find(target[i:j + 1])
+            if found:
+                break
+            j -= 1
+        if j > i:
+            shared = False
+            best = min(found, key=lambda at: (unit_cost(target, bounds, i, j, corpus.entries[at[0]], at[1]), at))
+            units.append((i, j, best))
+            if j == n - 1:
+                break
+            i, shared = j, True  # the next unit starts on this one's last phone: the blend's overlap
+            continue
+        if shared:
+            # No longer unit starts on the last unit's last phone, which that unit covers whole.
+            i, shared = i + 1, False
+            continue
+        single = corpus.find(target[i:i + 1])
+        best = min(single, key=lambda at: (unit_cost(target, bounds, i, i, corpus.entries[at[0]], at[1]), at)) \
+            if single else None
+        units.append((i, i, best))
+        i += 1
+    return units
+
+
+def align_fragment(entry, k, n, bounds, i, times):
+    """Return a fragment's parameters aligned to the target phones ``i..i + n - 1``, read at `times`.
+
+    The fragment's phone boundaries ``entry.bounds[k:k + n + 1]`` map onto
+    ``bounds[i:i + n + 1]`` piecewise linearly (beyond them, with the end
+    phones' slopes: the context a blend reaches into), and the samples so
+    moved are interpolated by a cubic RBF (5.4.2).
+
+    Returns
+    -------
+    (len(times), n_components) ndarray
+    """
+    source = entry.bounds[k:k + n + 1]
+    target = bounds[i:i + n + 1]
+    moved = np.interp(entry.times, source, target)
+    # Beyond the ends, extend the first and last phones' stretch.
+    before, after = entry.times < source[0], entry.times > source[-1]
+    first = (target[1] - target[0]) / max(source[1] - source[0], 1e-9)
+    last = (target[-1] - target[-2]) / max(source[-1] - source[-2], 1e-9)
+    moved[before] = target[0] + (entry.times[before] - source[0]) * first
+    moved[after] = target[-1] + (entry.times[after] - source[-1]) * last
+    # Only the samples near the fragment: its phones and a phone's worth of context.
+    reach = max(target[-1] - target[0], 0.2)
+    near = (moved >= target[0] - reach) & (moved <= target[-1] + reach)
+    if near.sum() < 3:
+        near = np.ones(len(moved), dtype=bool)
+    interpolant = RBFInterpolator(moved[near, None], entry.params[near], kernel="cubic", degree=1)
+    return interpolant(np.asarray(times, dtype=np.float64)[:, None])
+
+
+def join_weight(t, centre, half):
+    """Weight of the fragment before a join at `centre`: 1 before ``centre - half``, 0 after ``centre + half``.
+
+    ``g(u) = (1 + cos(pi u)) / 2`` with ``u = (t - t0) / (t1 - t0)``, eq. (5.21).
+    """
+    u = np.clip((np.asarray(t) - (centre - half)) / (2 * half), 0.0, 1.0)
+    return 0.5 * (1.0 + np.cos(np.pi * u))
+
+
+def _joins(units, bounds):
+    """Where consecutive units meet: the middle of a shared phone, else their common boundary."""
+    out = []
+    for (_, j, _), (i, _, _) in zip(units, units[1:], strict=False):
+        out.append(0.5 * (bounds[i] + bounds[i + 1]) if i == j else bounds[i])
+    return out
+
+
+def concatenate(times, target, bounds, corpus, fallback):
+    """Return the concatenated trajectory at `times`, and what it was made of.
+
+    Parameters
+    ----------
+    times : (n_times,) ndarray
+    target : sequence of str
+    bounds : (n + 1,) ndarray
+    corpus : MotionCorpus
+    fallback : (n_times, n_components) ndarray
+        The trajectory for phones the corpus lacks (the dominance engine's).
+
+    Returns
+    -------
+    params : (n_times, n_components) ndarray
+    units : list of (i, j, source)
+        As :func:`select_units`.
+    captured : (n_times,) ndarray
+        Each frame's share from captured fragments.
+    """
+    units = select_units(target, bounds, corpus)
+    joins = _joins(units, bounds)
+    shortest = float(np.diff(bounds).min())
+    half = 0.5 * BLEND_SHARE * shortest
+    params = np.zeros_like(fallback)
+    captured = np.zeros(len(times))
+    for u, (i, j, source) in enumerate(units):
+        weight = np.ones(len(times))
+        if u > 0:
+            weight *= 1.0 - join_weight(times, joins[u - 1], half)
+        if u < len(units) - 1:
+            weight *= join_weight(times, joins[u], half)
+        active = weight > 0
+        if not active.any():
+            continue
+        if source is None:
+            part = fallback[active]
+        else:
+            entry, k = corpus.entries[source[0]], source[1]
+            part = align_fragment(entry, k, j - i + 1, bounds, i, times[active])
+            captured[active] += weight[active]
+        params[active] += weight[active, None] * part
+    return params, units, captured
+
+
+class ConcatenateEngine(Engine):
+    """Trajectories made of captured motion fragments (thesis 5.4): see the module docstring."""
+
+    name = "concatenate"
+    description = "fragments of a captured speaker's motion, selected, aligned and blended (thesis 5.4)"
+    needs_speech = True
+    options = (
+        Option("corpus", None, "Motion corpus folder (default: the viseme set's motion/, which capture writes).",
+               type=str),
+        Option("utterance", None, "The utterance's timed phones (given by imagehead.animate).", cli=False),
+        Option("visemes", None, "The viseme set (given by imagehead.animate).", cli=False),
+    )
+
+    def trajectory(self, times, targets, model, *, corpus=None, utterance=None, visemes=None):
+        """Return the concatenated trajectory at `times`; ``info`` says how much is captured motion."""
+        from ..capture.corpus import load_corpus, unit_phone
+
+        if utterance is None or visemes is None:
+            raise InputError("the concatenate engine needs the utterance and the viseme set: use imagehead.animate")
+        folder = Path(corpus) if corpus is not None else Path(visemes.root) / "motion"
+        if corpus is None and not folder.is_dir():
+            raise InputError(f"the concatenate engine needs a motion corpus: {str(visemes.root)!r} has no motion/ "
+                             "folder (imagehead capture makes one); give --corpus DIR")
+        motion = load_corpus(folder, visemes, model)
+        target = [unit_phone(p) for p in utterance.phones]
+        bounds = np.asarray(utterance.bounds, dtype=np.float64)
+        fallback = dominance_blend(times, targets)
+        params, units, captured = concatenate(times, target, bounds, motion, fallback)
+        lacking = sorted({target[i] for i, _, source in units if source is None})
+        info = {"captured": float(captured.mean()) if len(captured) else 0.0,
+                "units": [{"phones": " ".join(target[i:j + 1]),
+                           "from": None if source is None else motion.entries[source[0]].name}
+                          for i, j, source in units],
+                "fallback_phones": lacking, "corpus": str(motion.root)}
+        return EngineResult(params, info)
+
+
+register_engine(ConcatenateEngine())
