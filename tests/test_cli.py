@@ -66,7 +66,7 @@ def test_timings_with_audio_attach_it(tmp_path):
     (["phones", "{tmp}/missing.lab", "-o", "{tmp}/x.json"], "does not exist"),
     (["phones", "--audio", "{tmp}/silent.wav", "--text", "hello", "-o", "{tmp}/x.json"], "is silent"),
     (["phones", "--audio", "{tmp}/notaudio.wav", "--text", "hello", "-o", "{tmp}/x.json"], "notaudio.wav"),
-    (["phones", "--audio", "{tmp}/silent.wav", "-o", "{tmp}/x.json"], "needs its transcript"),
+    (["phones", "--audio", "{tmp}/silent.wav", "-o", "{tmp}/x.json"], "is silent"),
     (["phones", "{tmp}/overlap.lab", "-o", "{tmp}/x.json"], "overlapping"),
     (["phones", "{tmp}/latin1.csv", "-o", "{tmp}/x.json"], "not UTF-8"),
     (["phones", "{data}/mfa_two_tiers.TextGrid", "--tier", "nope", "-o", "{tmp}/x.json"], "no interval tier"),

@@ -7,6 +7,7 @@ import click
 
 from .. import cues as cue_module
 from ..errors import ImageheadError
+from ..speech import recognize_file
 from ._common import (
     engine_options,
     force_option,
@@ -43,10 +44,15 @@ def cues(source, audio, text, tts, voice, rate, tier, alphabet, force, output, f
          machine_readable, **kwargs):
     """Mouth cues from TEXT, --audio with --text, or TIMINGS, for 2D animation tools.
 
+    --audio without --text recognises the words first (US English only,
+    less accurate than a transcript; a note tells what was heard). --voice
+    then names the recording's language, and only English is recognised.
+
     \b
     Examples:
       imagehead cues "hello world" -o hello.tsv
       imagehead cues --audio take1.wav --text "hello world" -o take1.json
+      imagehead cues --audio take1.wav -o take1.tsv
       imagehead cues take1.lab --shapes preston_blair -o take1.dat --fps 24
       imagehead cues "hello world" --shapes oculus --format weights -o weights.csv
     """
@@ -55,7 +61,18 @@ def cues(source, audio, text, tts, voice, rate, tier, alphabet, force, output, f
             emit("start", file=audio or source or "", log={"level": "Info", "message": "Generating cues"})
         options = pop_engine_options(kwargs)
         cue_module.cue_format_for(output, format_)  # a bad output fails before the front end runs
-        utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet, force=force)
+        if audio is not None and source is None and text is None:
+            if force:
+                raise click.UsageError("--force only applies to aligning --audio to its --text; without --text "
+                                       "the words are recognised")
+            recognition = recognize_file(audio, language=voice)
+            if machine_readable:
+                emit("progress", value=0.4, log={"level": "Info", "message": recognition.note()})
+            else:
+                report(f"imagehead: note: {recognition.note()}")
+            utterance = recognition.utterance
+        else:
+            utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet, force=force)
         if machine_readable:
             emit("progress", value=0.5, log={"level": "Info", "message": f"{len(utterance)} phones"})
         made = cue_module.cue_file(utterance, output, visemes=kwargs["visemes_dir"], shapes=shapes, format=format_,

@@ -5,8 +5,15 @@ from pathlib import Path
 import click
 
 from ..render import check_not_input
-from ..speech import TIMING_SUFFIXES, is_timing_path, utterance_from_audio, write_audio, write_timings
-from ._common import load_utterance, reports_errors, speech_options
+from ..speech import (
+    TIMING_SUFFIXES,
+    is_timing_path,
+    recognize_file,
+    utterance_from_audio,
+    write_audio,
+    write_timings,
+)
+from ._common import load_utterance, report, reports_errors, speech_options
 
 
 @click.command()
@@ -20,11 +27,16 @@ from ._common import load_utterance, reports_errors, speech_options
 def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav, force):
     """Phones with times from TEXT, from --audio with --text, or from TIMINGS.
 
+    --audio without --text recognises the words first (US English only,
+    less accurate than a transcript; a note tells what was heard). --voice
+    then names the recording's language, and only English is recognised.
+
     \b
     Examples:
       imagehead phones "the time is now quarter to ten" -o t.json --wav t.wav
       imagehead phones --audio take1.wav --text "hello world" -o take1.TextGrid
       imagehead phones take1.lab -o take1.csv
+      imagehead phones --audio take1.wav -o take1.lab
     """  # noqa: D301 -- click needs the real \b character, which a raw docstring would not hold
     if output is not None and not is_timing_path(output):
         raise click.UsageError(f"-o {output!r}: the suffix must be one of {', '.join(TIMING_SUFFIXES)}")
@@ -33,9 +45,16 @@ def phones(source, audio, text, tts, voice, rate, tier, alphabet, output, wav, f
     check_not_input([output, wav], [source, audio])
     if force and (audio is None or (source is not None and is_timing_path(source))):
         raise click.UsageError("--force only applies to aligning --audio to its --text")
-    if force and source is None and text is not None:
+    if audio is not None and source is None and text is None:
+        if force:
+            raise click.UsageError("--force only applies to aligning --audio to its --text; without --text the "
+                                   "words are recognised")
+        recognition = recognize_file(audio, language=voice)
+        report(f"imagehead: note: {recognition.note()}")
+        utterance = recognition.utterance
+    elif force and source is None and text is not None:
         utterance = utterance_from_audio(audio, text, force=True)
-    else:  # load_utterance also reports --audio without --text, or with TEXT
+    else:  # load_utterance also reports --audio with TEXT
         utterance = load_utterance(source, audio, text, tts, voice, rate, tier, alphabet)
     if wav is not None and utterance.audio is None:
         raise click.UsageError("--wav: this utterance has no audio (a timing file without --audio)")

@@ -6,7 +6,8 @@ downstream knows which one ran:
 - :func:`utterance_from_text`: text to speech with espeak-ng (embedded) or
   Festival (the system program), timed by the synthesizer itself;
 - :func:`utterance_from_audio`: a recording plus its transcript, timed by
-  forced alignment with pocketsphinx;
+  forced alignment with pocketsphinx; without a transcript, the words are
+  recognised first (English only, less accurate: :mod:`imagehead.speech.recognize`);
 - :func:`utterance_from_timings`: a phone-timing file (.segs, .lab, .TextGrid,
   .csv, .json), optionally with the audio it describes.
 
@@ -22,7 +23,8 @@ source that knows it:
   US lexicon has no secondary stress) (:mod:`imagehead.speech.festival`);
 - forced alignment: espeak-ng's stress of each word, matched vowel by vowel;
   None for a word whose vowels the dictionary and espeak-ng count differently
-  (:mod:`imagehead.speech.align`);
+  (:mod:`imagehead.speech.align`), and in a recording's stretches that
+  recognition heard only as phones (:mod:`imagehead.speech.recognize`);
 - timing files: a label's CMU stress digit (``AH0``, ``EY1``) or IPA mark;
   None without one. :func:`write_timings` writes the digits back
   (:mod:`imagehead.speech.timings`).
@@ -50,6 +52,7 @@ from .phoneset import (
     normalize_phone_with_stress,
     phone_info,
 )
+from .recognize import Recognition, recognize, recognize_file
 from .timings import MAX_DURATION_S, TIMING_SUFFIXES, is_timing_path, read_timings, write_timings
 from .utterance import Utterance
 
@@ -59,6 +62,7 @@ __all__ = [
     "utterance_from_timings", "read_timings", "write_timings", "load_audio",
     "write_audio", "normalize_phone", "ipa_to_phones", "phone_info", "is_silence",
     "is_timing_path", "STRESS_LEVELS", "normalize_phone_with_stress", "ipa_to_phones_with_stress",
+    "Recognition", "recognize", "recognize_file",
 ]
 
 TTS_ENGINES = ("espeak", "festival")
@@ -99,21 +103,27 @@ def utterance_from_text(text, *, tts="espeak", voice=None, rate=175):
     raise InputError(f"tts={tts!r} is not one of {', '.join(TTS_ENGINES)}")
 
 
-def utterance_from_audio(audio, text, *, sr=None, force=False):
-    """Time the phones of a recording by forced alignment to its transcript.
+def utterance_from_audio(audio, text=None, *, sr=None, force=False, language=None):
+    """Time the phones of a recording by forced alignment to its transcript, or recognise its words first.
 
     Parameters
     ----------
     audio : str, os.PathLike or (n_samples[, n_channels]) float ndarray
         An audio file (any rate and channel layout; WAV, FLAC, OGG, MP3, or
         anything ffmpeg decodes), or samples with `sr`.
-    text : str
-        The English transcript.
+    text : str, optional
+        The English transcript. Without it the words are recognised (US
+        English only) and those are aligned: less accurate, see
+        :func:`~imagehead.speech.recognize.recognize`, which also returns
+        what was recognised.
     sr : int, optional
         Sample rate, required when `audio` is an array.
     force : bool
         Accept an alignment whose words cover less than half of the
-        recording's speech energy (see Raises).
+        recording's speech energy (see Raises); only with `text`.
+    language : str, optional
+        Without `text`: the speech's language, if known; recognition
+        refuses any but English.
 
     Returns
     -------
@@ -126,16 +136,23 @@ def utterance_from_audio(audio, text, *, sr=None, force=False):
         Unreadable, silent or non-audio files; a transcript with no words or
         one that cannot be aligned; unless `force`, a transcript that covers
         less than half of the speech (words missing: "hello" for a whole
-        sentence), with the figures.
+        sentence), with the figures. Without `text`: a language other than
+        English, or audio in which no speech is found.
     """
     if isinstance(audio, (str, Path)):
         if sr is not None:
             raise InputError("sr= is only for audio given as an array; a file carries its own rate")
-        samples, rate = load_audio(audio)
-        return align(samples, rate, text, source=repr(str(audio)), force=force)
-    if sr is None:
+        samples, rate, source = *load_audio(audio), repr(str(audio))
+    elif sr is None:
         raise InputError("audio given as an array needs its sample rate: sr=...")
-    return align(np.asarray(audio), int(sr), text, force=force)
+    else:
+        samples, rate, source = np.asarray(audio), int(sr), "audio"
+    if text is None:
+        if force:
+            raise InputError("force= (--force) accepts a transcript that covers too little of the speech; "
+                             "without a transcript there is none to accept")
+        return recognize(samples, rate, language=language, source=source).utterance
+    return align(samples, rate, text, source=source, force=force)
 
 
 def utterance_from_timings(path, *, audio=None, tier=None, alphabet="arpabet"):

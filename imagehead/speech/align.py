@@ -29,7 +29,7 @@ from .audio import SPEECH_FRAME_S, check_not_silent, load_audio, resample, speec
 from .phoneset import PAUSE, PHONES, SILENCE, is_silence, normalize_phone
 from .utterance import Utterance
 
-__all__ = ["align", "align_file", "ALIGNER_SR", "MIN_COVERAGE"]
+__all__ = ["align", "align_file", "align_words", "aligner_pcm", "check_audio", "ALIGNER_SR", "MIN_COVERAGE"]
 
 ALIGNER_SR = 16000
 """Sample rate in Hz the bundled acoustic model was trained on."""
@@ -128,12 +128,31 @@ def align(audio, sr, text, *, source="audio", force=False):
         the aligner would otherwise fit silently into part of the speech
         and leave the rest silent.
     """
+    audio = check_audio(audio, source=source)
+    return align_words(audio, sr, transcript_words(text), source=source, force=force)
+
+
+def check_audio(audio, *, source):
+    """Return `audio` as float32 after checking its shape and that it is not silent.
+
+    Raises
+    ------
+    InputError
+        If it is not ``(n_samples[, n_channels])`` with samples, or silent.
+    """
     audio = np.asarray(audio, dtype=np.float32)
     if audio.ndim not in (1, 2) or audio.shape[0] == 0:
         raise InputError(f"audio {source} must be (n_samples[, n_channels]) with samples, got {audio.shape}")
-    mono = to_mono(audio)
-    check_not_silent(mono, source=source)
-    words = transcript_words(text)
+    check_not_silent(to_mono(audio), source=source)
+    return audio
+
+
+def aligner_pcm(mono, sr):
+    """Return mono speech as the 16 kHz, 16-bit little-endian PCM bytes pocketsphinx decodes.
+
+    A fixed-seed noise floor is added (see the comment inside), so the same
+    samples always give the same bytes.
+    """
     pcm = resample(mono, sr, ALIGNER_SR)
     # Synthetic or edited audio has digital silence and no noise floor; the
     # acoustic model was trained on recordings that always have one, and on
@@ -142,30 +161,65 @@ def align(audio, sr, text, *, source="audio", force=False):
     # aligns). A fixed-seed Gaussian floor of 16 LSB RMS (about -66 dBFS)
     # keeps it deterministic; real recordings are far noisier than that.
     dither = np.random.default_rng(0).normal(0.0, 16.0, pcm.shape[0])
-    pcm = np.clip(np.round(pcm * 32767.0) + dither, -32768, 32767).astype("<i2").tobytes()
+    return np.clip(np.round(pcm * 32767.0) + dither, -32768, 32767).astype("<i2").tobytes()
+
+
+def align_words(audio, sr, words, *, pronunciations=None, source="audio", force=False):
+    """Align speech to a list of words; :func:`align` with the words already split.
+
+    Parameters
+    ----------
+    audio : (n_samples,) or (n_samples, n_channels) float32 ndarray
+        Checked already (see :func:`check_audio`).
+    sr : int
+    words : list of str
+        Lower-case words, in the order spoken.
+    pronunciations : dict of str to list of str, optional
+        Words that are not English words, each with its CMU phones (as
+        pocketsphinx names them: ``['P', 'L', 'EY']``): a stretch known by
+        its phones alone. They get no stress, and their names must not be
+        dictionary words (the dictionary is shared by every alignment).
+    source : str
+    force : bool
+        As for :func:`align`.
+
+    Returns
+    -------
+    Utterance
+        As :func:`align` returns it.
+    """
+    pronunciations = pronunciations or {}
+    mono = to_mono(audio)
+    pcm = aligner_pcm(mono, sr)
+    failure = InputError(
+        f"cannot align the transcript to {source}: the words {' '.join(words)!r} do not fit "
+        f"the {mono.shape[0] / sr:.2f} s of speech (wrong transcript or wrong file?)"
+    )
     with _lock:
         decoder = _get_decoder()
+        for word, phones in pronunciations.items():
+            if decoder.lookup_word(word) is None:
+                decoder.add_word(word, " ".join(phones), True)
         _ensure_pronunciations(decoder, words)
         decoder.set_align_text(" ".join(words))
         decoder.start_utt()
         decoder.process_raw(pcm, full_utt=True)
         decoder.end_utt()
-        failure = InputError(
-            f"cannot align the transcript to {source}: the words {' '.join(words)!r} do not fit "
-            f"the {mono.shape[0] / sr:.2f} s of speech (wrong transcript or wrong file?)"
-        )
         if decoder.hyp() is None:
             raise failure
         try:
             decoder.set_alignment()
+            decoder.start_utt()
+            decoder.process_raw(pcm, full_utt=True)
+            # The phone-level pass can find no path where the word pass did
+            # (seen on noise taken for a word): pocketsphinx says so here.
+            decoder.end_utt()
         except RuntimeError:
             raise failure from None
-        decoder.start_utt()
-        decoder.process_raw(pcm, full_utt=True)
-        decoder.end_utt()
         aligned = [(word.name, [(phone.name, phone.start, phone.start + phone.duration) for phone in word])
                    for word in decoder.get_alignment()]
-    segments = [segment for word, phones in aligned for segment in _word_segments(word, phones)]
+    segments = [segment for word, phones in aligned
+                for segment in _word_segments(word, phones, stressed=word not in pronunciations)]
     if not segments:
         raise failure
     duration = mono.shape[0] / sr
@@ -185,16 +239,17 @@ def align(audio, sr, text, *, source="audio", force=False):
     return utterance
 
 
-def _word_segments(word, phones):
+def _word_segments(word, phones, *, stressed=True):
     """Map one aligned word's ``(CMU name, first, last)`` phones to ``(phone, first, last, stress)``.
 
     The vowels take the stress of espeak-ng's pronunciation of the word when
-    both have the same number of vowels, else None (see the module's notes).
+    both have the same number of vowels, else (or when not `stressed`: a
+    word known only by its phones) None (see the module's notes).
     """
     names = [PAUSE if name == "SIL" else normalize_phone(name, source="pocketsphinx") for name, _, _ in phones]
     vowels = [i for i, name in enumerate(names) if PHONES[name].kind == "vowel"]
     stress = [None] * len(names)
-    if vowels:
+    if vowels and stressed:
         levels = _lexical_stress(re.sub(r"\(\d+\)$", "", word))  # 'the(2)': the dictionary's 2nd pronunciation
         if len(levels) == len(vowels):
             for i, level in zip(vowels, levels, strict=True):
