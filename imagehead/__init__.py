@@ -8,6 +8,7 @@ and phone-to-viseme maps), :mod:`imagehead.shape` (the PCA shape model),
 
 from . import cues
 from .animate import animate, shape_model
+from .batch import batch
 from .errors import ImageheadError, InputError, MissingDependencyError
 from .pipeline import frames, render_motion, render_timings, render_track, say, sync, synthesize
 from .shape import ShapeModel
@@ -30,6 +31,6 @@ __all__ = [
     "utterance_from_text", "utterance_from_audio", "utterance_from_timings",
     "read_timings", "write_timings", "VisemeSet", "load_visemes", "ShapeModel", "shape_model", "Track",
     "animate", "frames", "say", "sync", "render_timings", "render_track", "render_motion", "synthesize", "Summary",
-    "cues",
+    "cues", "batch",
     "Engine", "EngineResult", "Option", "TargetRules", "register_engine", "__version__",
 ]

@@ -14,6 +14,7 @@ import click
 from .. import __version__
 from ..errors import ImageheadError
 from .align_cmd import align
+from .batch_cmd import batch
 from .capture_cmd import capture
 from .cues_cmd import cues
 from .fit_cmd import fit
@@ -91,6 +92,6 @@ def main(ctx, verbose, quiet):
 
 
 for command in (say_command, sync_command, render_command, phones, cues, label, inspect, plot, fit, capture,
-                align):
+                align, batch):
     main.add_command(command)
 main.add_command(track)

@@ -1,0 +1,1001 @@
+"""Many jobs at once: a JOBS file rendered on a local process pool or a Dask cluster, resumable.
+
+A JOBS file is CSV with a header row, or JSON Lines (one object a line),
+one job a row, with the names the commands use (:data:`JOB_COLUMNS`). Every
+row is checked before any work starts: a file that cannot be read as jobs
+is refused whole (:class:`~imagehead.errors.InputError` naming the line);
+a row whose input file is missing or bad fails as a job.
+
+Each job runs :func:`~imagehead.say`, :func:`~imagehead.sync` or
+:func:`~imagehead.render_timings`, so its output is the one the command
+would write, byte for byte, written atomically like every output. Results
+go to ``OUTDIR/report.csv``; the hash of each finished job's inputs (file
+contents) and options goes to ``OUTDIR/.imagehead-batch.json``, and a rerun
+skips the jobs whose output exists and whose hash is unchanged.
+
+Isolation. The local pool is a set of long-lived worker processes, each
+fed one job at a time through its own pipe, rather than a
+:class:`concurrent.futures.ProcessPoolExecutor`: when one of the
+executor's processes dies, the whole pool breaks, every pending future
+fails with ``BrokenProcessPool``, and which job was running on the dead
+process cannot be told apart from those queued beside it. Here the parent
+knows which job each worker holds; a worker that dies (a crash, the OOM
+killer, a signal) fails that job alone, and a fresh worker takes its
+place. Exceptions inside a job never reach the pool: they become the
+job's error line.
+"""
+
+import collections
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import pickle
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+import warnings
+from dataclasses import dataclass, replace
+from multiprocessing.connection import wait
+from pathlib import Path, PurePosixPath
+
+from ._io import TEMP_PREFIX, remove_stale_temporaries, write_text_atomic
+from .errors import ImageheadError, InputError, MissingDependencyError
+from .render import sink_type_for
+from .speech import TTS_ENGINES
+from .trajectory import ENGINES, MAX_FPS, MIN_FPS
+
+__all__ = ["batch", "read_jobs", "Job", "JobResult", "BatchReport", "JOB_COLUMNS", "REPORT_NAME", "STATE_NAME"]
+
+log = logging.getLogger("imagehead")
+
+JOB_COLUMNS = ("id", "text", "audio", "transcript", "timings", "output", "visemes", "mesh", "engine", "fps", "size",
+               "voice", "tts", "articulation")
+"""The columns a JOBS file may have; any other is refused."""
+
+_PATH_COLUMNS = ("audio", "timings", "visemes", "mesh")
+_TEXT_ONLY = ("voice", "tts")
+
+REPORT_NAME = "report.csv"
+"""The report in OUTDIR: one row per job (id, line, status, output, seconds, error)."""
+
+STATE_NAME = ".imagehead-batch.json"
+"""Beside the report: the hash of each finished job's inputs and options, for reruns."""
+
+REPORT_COLUMNS = ("id", "line", "status", "output", "seconds", "error")
+
+RENDER_THREADS = 1
+"""Threads rendering frames in each worker. More workers, not more threads, fill the cores: on 2 cores, 12
+sentences (MP4, 512 px) on one worker took 11.2 s with one render thread and 14.3 s with two, as the video
+encoder runs beside them."""
+
+_STATE_SAVE_S = 1.0
+"""Longest time between saves of the state file while a batch runs (a killed batch redoes at most this much)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One row of a JOBS file, checked.
+
+    Attributes
+    ----------
+    id : str
+    line : int
+        Line of the JOBS file the row starts on (the row's number for jobs
+        given as dicts).
+    kind : {'text', 'audio', 'timings'}
+        Which front end: TTS, alignment of audio to its transcript, or a
+        phone-timing file.
+    output : str
+        Where the output goes, relative to OUTDIR (a trailing ``/`` for
+        a folder of frames).
+    fields : dict
+        The row's other values: text and paths (absolute) as given, options
+        converted (``fps`` float, ``articulation`` float, ``size`` str).
+    """
+
+    id: str
+    line: int
+    kind: str
+    output: str
+    fields: dict
+
+    @property
+    def mode(self):
+        """'mesh' with a head mesh, 'image' otherwise."""
+        return "mesh" if self.fields.get("mesh") else "image"
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """What became of one job.
+
+    Attributes
+    ----------
+    id : str
+    line : int
+    status : {'done', 'failed', 'skipped'}
+    output : str
+        Relative to OUTDIR.
+    seconds : float or None
+        Wall-clock time of the job; None when skipped, or when its worker
+        died or the batch was interrupted before it finished.
+    error : str
+        One line; empty unless failed.
+    warnings : tuple of str
+        Warnings the render gave (folded warps, ...).
+    worker : str
+        Who ran it: a process id on this machine, or a Dask worker's address.
+    """
+
+    id: str
+    line: int
+    status: str
+    output: str
+    seconds: float | None = None
+    error: str = ""
+    warnings: tuple = ()
+    worker: str = ""
+
+    def event(self, value):
+        """Return the machine-readable ``progress`` event for this result (`value`: share of jobs finished)."""
+        level = "Error" if self.status == "failed" else "Info"
+        message = f"{self.id}: {self.status}" + (f" ({self.error})" if self.error else "")
+        job = {"id": self.id, "line": self.line, "status": self.status, "output": self.output,
+               "seconds": None if self.seconds is None else round(self.seconds, 3), "error": self.error,
+               "warnings": list(self.warnings), "worker": self.worker}
+        return {"type": "progress", "value": round(value, 4), "job": job, "log": {"level": level, "message": message}}
+
+
+@dataclass(frozen=True)
+class BatchReport:
+    """What a batch did.
+
+    Attributes
+    ----------
+    results : tuple of JobResult
+        One per job, in the JOBS file's order.
+    report : pathlib.Path
+        The report file written.
+    seconds : float
+    """
+
+    results: tuple
+    report: Path
+    seconds: float = 0.0
+
+    def count(self, status):
+        """Return how many jobs ended with `status` ('done', 'failed' or 'skipped')."""
+        return sum(result.status == status for result in self.results)
+
+    @property
+    def failed(self):
+        """The failed jobs' results."""
+        return tuple(result for result in self.results if result.status == "failed")
+
+    @property
+    def exit_status(self):
+        """The command's exit status: 0 when every job is done or skipped, 1 when any failed."""
+        return 1 if self.failed else 0
+
+    def __str__(self):
+        return (f"{self.count('done')} done, {self.count('failed')} failed, {self.count('skipped')} skipped "
+                f"in {self.seconds:.1f} s; report: {self.report}")
+
+
+# --- reading and checking JOBS -----------------------------------------------------------------------------------
+
+
+def _cell(value, where, column):
+    """Return a JSON or CSV value as a stripped string, or None when empty."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise InputError(f"{where}: {column}={value!r} must be text or a number")
+    text = value.strip() if isinstance(value, str) else (repr(value) if isinstance(value, float) else str(value))
+    return text or None
+
+
+def _is_plain_relative(name):
+    parts = PurePosixPath(name.replace(os.sep, "/")).parts
+    return bool(parts) and not name.startswith(("/", os.sep)) and ".." not in parts and not (
+        len(name) > 1 and name[1] == ":")
+
+
+def _check_output(name, mode, where):
+    """Refuse an output that leaves OUTDIR, clashes with the batch's own files, or that no sink writes."""
+    if not _is_plain_relative(name):
+        raise InputError(f"{where}: output {name!r} must be a name inside OUTDIR (relative, without '..')")
+    first = PurePosixPath(name.replace(os.sep, "/")).parts[0]
+    if first in (REPORT_NAME, STATE_NAME) or first.startswith(TEMP_PREFIX):
+        raise InputError(f"{where}: output {name!r} is a name the batch keeps for itself; choose another")
+    try:
+        sink_type_for(name, mode)
+    except InputError as exc:
+        raise InputError(f"{where}: {str(exc).splitlines()[0]}") from None
+
+
+def _job(row, line, where, base):
+    """Check one row (a dict of column to value) and return its Job."""
+    unknown = [column for column in row if column not in JOB_COLUMNS]
+    if unknown:
+        raise InputError(f"{where}: unknown column {unknown[0]!r}; the columns are {', '.join(JOB_COLUMNS)}")
+    values = {column: _cell(value, where, column) for column, value in row.items()}
+    values = {column: value for column, value in values.items() if value is not None}
+    job_id = values.pop("id", None)
+    if job_id is None:
+        raise InputError(f"{where}: the row has no id; give every job an id (it names the default output, "
+                         "<id>.mp4, and the job in the report)")
+    if "text" in values:
+        kind, clash = "text", [c for c in ("audio", "transcript", "timings") if c in values]
+    elif "timings" in values:
+        kind, clash = "timings", [c for c in ("transcript",) if c in values]
+    elif "audio" in values:
+        if "transcript" not in values:
+            raise InputError(f"{where}: audio {values['audio']!r} needs its transcript (alignment) or timings")
+        kind, clash = "audio", []
+    elif "transcript" in values:
+        raise InputError(f"{where}: transcript goes with audio (alignment); the row has no audio")
+    else:
+        raise InputError(f"{where}: the row has no input; give text (speech synthesis), audio with transcript "
+                         "(alignment), or timings (with audio, optionally)")
+    if clash:
+        raise InputError(f"{where}: give one input: text, audio with transcript, or timings (with audio); "
+                         f"the row has {kind} and {clash[0]}")
+    if kind != "text":
+        for column in _TEXT_ONLY:
+            if column in values:
+                raise InputError(f"{where}: {column} chooses the speech synthesis of text; this row has {kind}")
+    if "visemes" in values and "mesh" in values:
+        raise InputError(f"{where}: give either visemes (a viseme set) or mesh (a head), not both")
+    fields = dict(values)
+    output = fields.pop("output", None)
+    for column in _PATH_COLUMNS:
+        if column in fields and not (column == "mesh" and fields[column] == "sample"):
+            fields[column] = str(Path(base, fields[column]).absolute())
+    engine = fields.setdefault("engine", "dominance")
+    if engine not in ENGINES:
+        raise InputError(f"{where}: unknown engine {engine!r}; known: {', '.join(ENGINES)}")
+    if "fps" in fields:
+        try:
+            fps = float(fields["fps"])
+        except ValueError:
+            fps = math.nan
+        if not MIN_FPS <= fps <= MAX_FPS:
+            raise InputError(f"{where}: fps={fields['fps']!r} must be a number from {MIN_FPS:g} to {MAX_FPS:g}")
+        fields["fps"] = fps
+    if "size" in fields:
+        parts = fields["size"].lower().split("x")
+        if len(parts) not in (1, 2) or not all(part.isdigit() and int(part) > 0 for part in parts):
+            raise InputError(f"{where}: size={fields['size']!r} must be WIDTH or WIDTHxHEIGHT in pixels")
+    if "tts" in fields and fields["tts"] not in TTS_ENGINES:
+        raise InputError(f"{where}: tts={fields['tts']!r} must be one of {', '.join(TTS_ENGINES)}")
+    if "articulation" in fields:
+        takes = {option.name: option for option in ENGINES[engine].options}
+        if "articulation" not in takes:
+            owners = [name for name, e in ENGINES.items() if any(o.name == "articulation" for o in e.options)]
+            raise InputError(f"{where}: articulation is an option of the {' or '.join(owners)} engine, not of "
+                             f"{engine}; give engine={owners[0] if owners else 'constrained'}")
+        try:
+            fields["articulation"] = takes["articulation"].check(fields["articulation"], engine)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
+    output = output or f"{job_id}.mp4"
+    job = Job(id=job_id, line=line, kind=kind, output=output, fields=fields)
+    _check_output(output, job.mode, where)
+    return job
+
+
+def _csv_rows(text, name):
+    """Yield ``(line, row dict)`` for each non-blank row of CSV `text` under its header."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header, start = None, 1
+    try:
+        for cells in reader:
+            line, start = start, reader.line_num + 1
+            if not any(cell.strip() for cell in cells):
+                continue
+            if header is None:
+                header = [cell.strip() for cell in cells]
+                for k, column in enumerate(header):
+                    if column not in JOB_COLUMNS:
+                        shown = f"unknown column {column!r}" if column else f"column {k + 1} has no name"
+                        raise InputError(f"{name} line {line}: {shown}; the first line must be the header, with "
+                                         f"columns from {', '.join(JOB_COLUMNS)}")
+                repeated = sorted({column for column in header if header.count(column) > 1})
+                if repeated:
+                    raise InputError(f"{name} line {line}: the header names {repeated[0]!r} twice")
+                continue
+            if len(cells) > len(header):
+                raise InputError(f"{name} line {line}: {len(cells)} cells under a header of {len(header)} columns")
+            yield line, dict(zip(header, cells, strict=False))  # short rows: the rest empty
+    except csv.Error as exc:
+        raise InputError(f"{name} line {reader.line_num}: not CSV ({exc})") from None
+    if header is None:
+        raise InputError(f"{name} is empty: give a header row (id,text,...) and one row per job")
+
+
+def _json_rows(text, name):
+    """Yield ``(line, row dict)`` for each non-blank line of JSON Lines `text`."""
+    for line, raw in enumerate(text.split("\n"), 1):
+        if not raw.strip():
+            continue
+        try:
+            row = json.loads(raw)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{name} line {line}: not JSON ({exc.msg} at column {exc.colno})") from None
+        if not isinstance(row, dict):
+            raise InputError(f"{name} line {line}: a job is a JSON object ({{\"id\": ..., \"text\": ...}}), "
+                             f"not {type(row).__name__}")
+        yield line, row
+
+
+def read_jobs(jobs, *, base=None):
+    """Read and check every job of a JOBS file (or of a list of rows).
+
+    Parameters
+    ----------
+    jobs : str or os.PathLike or iterable of dict
+        A JOBS file: CSV with a header row (``.csv``), or JSON Lines
+        (``.jsonl``, ``.ndjson``, ``.json``; other names by their first
+        character). Or the rows themselves, as dicts of column to value.
+    base : str or os.PathLike, optional
+        Where relative paths in rows given as dicts start (default: the
+        current directory). A file's relative paths start at the file's
+        own directory.
+
+    Returns
+    -------
+    list of Job
+
+    Raises
+    ------
+    InputError
+        For a file that cannot be read as jobs, naming its line: no header,
+        an unknown column, a row with no input or two, a bad option value,
+        an output no sink writes or outside OUTDIR, a repeated id or output,
+        no jobs at all.
+    """
+    if isinstance(jobs, (str, os.PathLike)):
+        path = Path(jobs)
+        try:
+            text = path.read_bytes().decode("utf-8-sig")
+        except FileNotFoundError:
+            raise InputError(f"JOBS file {str(jobs)!r} does not exist") from None
+        except IsADirectoryError:
+            raise InputError(f"JOBS file {str(jobs)!r} is a directory; give a .csv or .jsonl file") from None
+        except UnicodeDecodeError as exc:
+            raise InputError(f"JOBS file {str(jobs)!r} is not UTF-8 text (byte {exc.start})") from None
+        suffix = path.suffix.lower()
+        as_json = suffix in (".jsonl", ".ndjson", ".json") or (suffix != ".csv" and text.lstrip().startswith("{"))
+        rows = (_json_rows if as_json else _csv_rows)(text, str(jobs))
+        base, name = path.absolute().parent, f"{jobs} line"
+    else:
+        rows = enumerate(jobs, 1)
+        base, name = Path(base or "."), "job"
+    result, ids, outputs = [], {}, {}
+    for line, row in rows:
+        at = f"{name} {line}"
+        if not isinstance(row, dict):
+            raise InputError(f"{at}: a job is a dict of column to value, not {type(row).__name__}")
+        job = _job(row, line, at, base)
+        if job.id in ids:
+            raise InputError(f"{at}: id {job.id!r} is the id of {name} {ids[job.id]} too; give each job its own")
+        key = job.output.rstrip("/" + os.sep)
+        if key in outputs:
+            raise InputError(f"{at}: output {job.output!r} is the output of {name} {outputs[key]} too")
+        ids[job.id], outputs[key] = line, line
+        result.append(job)
+    if not result:
+        raise InputError(f"{jobs if isinstance(jobs, (str, os.PathLike)) else 'the job list'} has no jobs")
+    return result
+
+
+# --- hashing inputs, for reruns ----------------------------------------------------------------------------------
+
+
+def _file_digest(path):
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _tree_digest(root):
+    """Digest of every visible file under `root` (names and contents): a viseme set with everything it uses."""
+    digest = hashlib.sha256()
+    for directory, folders, files in os.walk(root):
+        folders[:] = sorted(f for f in folders if not f.startswith("."))
+        for name in sorted(f for f in files if not f.startswith(".")):
+            path = Path(directory, name)
+            digest.update(f"{path.relative_to(root).as_posix()}\0{_file_digest(path)}\0".encode())
+    return digest.hexdigest()
+
+
+_WHAT = {"audio": "audio file", "timings": "timing file", "visemes": "viseme set", "mesh": "head mesh"}
+
+
+def _input_digest(column, value, cache):
+    """Digest of one input (a file, or a viseme set's folder); InputError when it is missing."""
+    if column == "visemes" and value is None:
+        from .visemes import sample_visemes_path
+
+        value = str(sample_visemes_path())
+    elif column == "mesh" and value == "sample":
+        from .mesh import sample_head_path
+
+        value = str(sample_head_path())
+    if value not in cache:
+        path = Path(value)
+        try:
+            if column == "visemes" and path.is_dir():
+                cache[value] = _tree_digest(path)
+            elif column == "visemes" and path.name == "visemes.json" and path.is_file():
+                cache[value] = _tree_digest(path.parent)
+            else:
+                cache[value] = _file_digest(path)
+        except FileNotFoundError:
+            cache[value] = InputError(f"the {_WHAT[column]} {value!r} does not exist")
+        except OSError as exc:
+            cache[value] = InputError(f"cannot read the {_WHAT[column]} {value!r}: {exc.strerror or exc}")
+    if isinstance(cache[value], InputError):
+        raise cache[value]
+    return cache[value]
+
+
+def _job_hash(job, cache):
+    """Return the hash of a job's inputs (file contents) and options (equal hashes, equal outputs), and the inputs'.
+
+    Raises
+    ------
+    InputError
+        When an input file is missing or unreadable.
+    """
+    from . import __version__
+
+    fields = dict(job.fields)
+    inputs = {column: _input_digest(column, fields.pop(column, None), cache) for column in _PATH_COLUMNS
+              if column in job.fields or (column == "visemes" and "mesh" not in job.fields)}
+    if job.kind == "text":
+        fields.setdefault("tts", "espeak")
+    fields.setdefault("fps", 25.0)
+    record = {"imagehead": __version__, "kind": job.kind, "output": job.output, "fields": fields, "inputs": inputs}
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest(), inputs
+
+
+def _outputs_exist(job, outdir):
+    path = os.path.join(outdir, job.output)
+    sink = sink_type_for(path, job.mode)
+    if sink.sequence:
+        from .render import FrameSequenceSink
+
+        frames = FrameSequenceSink(path)
+        return (frames.directory / (frames.pattern % 0)).is_file()
+    return all(Path(p).exists() for p in sink.outputs(path))
+
+
+def _load_state(outdir):
+    path = Path(outdir, STATE_NAME)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        jobs = data["jobs"]
+        if not isinstance(jobs, dict):
+            raise TypeError
+        return {key: value for key, value in jobs.items() if isinstance(value, dict)}
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError, KeyError, TypeError):
+        log.warning("%s is not a batch record; every job is redone", path)
+        return {}
+
+
+def _save_state(outdir, state):
+    write_text_atomic(Path(outdir, STATE_NAME), json.dumps({"imagehead_batch": 1, "jobs": state}, indent=1,
+                                                           sort_keys=True) + "\n")
+
+
+def _write_report(outdir, results):
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(REPORT_COLUMNS)
+    for r in results:
+        writer.writerow([r.id, r.line, r.status, r.output, "" if r.seconds is None else f"{r.seconds:.2f}", r.error])
+    path = Path(outdir, REPORT_NAME)
+    write_text_atomic(path, buffer.getvalue())
+    return path
+
+
+# --- running one job, in a worker --------------------------------------------------------------------------------
+
+_FACES = collections.OrderedDict()
+_FACES_KEPT = 8
+"""Viseme sets a worker keeps loaded (the most recently used), so that a batch over many faces stays in memory."""
+_FACES_LOCK = threading.Lock()
+_LIMITED = False
+
+
+def _limit_threads():
+    """One BLAS/OpenMP and one OpenCV thread in this process, for the rest of its life (a worker's)."""
+    global _LIMITED
+    if _LIMITED:
+        return
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    cv2.setNumThreads(1)
+    _LIMITED = True
+
+
+def _face(path, digest):
+    """Return the viseme set at `path` (None: the sample), loaded once per worker and kept while unchanged."""
+    from .visemes import load_visemes
+
+    key = (path, digest)
+    with _FACES_LOCK:
+        if key in _FACES:
+            _FACES.move_to_end(key)
+            return _FACES[key]
+    face = load_visemes(path)
+    with _FACES_LOCK:
+        _FACES[key] = face
+        while len(_FACES) > _FACES_KEPT:
+            _FACES.popitem(last=False)
+    return face
+
+
+def _render(job, outdir, face_digest, threads):
+    from .pipeline import render_timings, say, sync
+
+    fields = job.fields
+    options = {"engine": fields["engine"], "workers": threads}
+    for name in ("fps", "size", "articulation"):
+        if name in fields:
+            options[name] = fields[name]
+    if "mesh" in fields:
+        options["mesh"] = fields["mesh"]
+    else:
+        options["visemes"] = _face(fields.get("visemes"), face_digest)
+    output = os.path.join(outdir, job.output)
+    Path(output.rstrip("/" + os.sep)).parent.mkdir(parents=True, exist_ok=True)
+    if job.kind == "text":
+        return say(fields["text"], output, tts=fields.get("tts", "espeak"), voice=fields.get("voice"), **options)
+    if job.kind == "audio":
+        return sync(fields["audio"], fields["transcript"], output, **options)
+    return render_timings(fields["timings"], output, audio=fields.get("audio"), **options)
+
+
+def _error_line(exc):
+    """One line for the report: imagehead's own message, or the exception's type, message and where it rose."""
+    message = (str(exc).splitlines() or [""])[0]
+    if isinstance(exc, ImageheadError):
+        return message
+    frame = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+    where = f" (at {Path(frame.filename).name}:{frame.lineno})" if frame else ""
+    return f"{type(exc).__name__}: {message}{where}"
+
+
+def run_job(job, outdir, face_digest=None, *, threads=1, record_warnings=True):
+    """Run one job and return its JobResult; no exception escapes but an interrupt or exit.
+
+    Parameters
+    ----------
+    job : Job
+    outdir : str or os.PathLike
+    face_digest : str, optional
+        The viseme set's digest (see :func:`job_key`): a worker keeps a
+        loaded set while it is unchanged.
+    threads : int
+        Threads rendering frames.
+    record_warnings : bool
+        Catch the render's warnings into the result (True in a worker
+        process of its own; False where the job runs in the caller's
+        process, whose warning filters then apply).
+    """
+    started = time.perf_counter()
+    caught = []
+    try:
+        with contextlib.ExitStack() as stack:
+            if record_warnings:
+                caught = stack.enter_context(warnings.catch_warnings(record=True))
+                warnings.simplefilter("always", UserWarning)
+            _render(job, outdir, face_digest, threads)
+    except Exception as exc:  # a job's failure is its own, whatever it is
+        return JobResult(job.id, job.line, "failed", job.output, time.perf_counter() - started, _error_line(exc),
+                         worker=str(os.getpid()))
+    messages = tuple(dict.fromkeys(str(w.message).splitlines()[0] for w in caught))
+    return JobResult(job.id, job.line, "done", job.output, time.perf_counter() - started, warnings=messages,
+                     worker=str(os.getpid()))
+
+
+# --- the local pool ----------------------------------------------------------------------------------------------
+
+
+class _Terminated(BaseException):
+    """SIGTERM in a worker: unwinds the job so that its output in progress is removed."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+_HEADER = struct.Struct("<Q")
+
+
+def _send(fd, message):
+    """Write one pickled message (length first) to the pipe `fd`."""
+    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    view = memoryview(_HEADER.pack(len(data)) + data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read(fd, n):
+    chunks = []
+    while n:
+        chunk = os.read(fd, n)
+        if not chunk:
+            raise EOFError
+        chunks.append(chunk)
+        n -= len(chunk)
+    return b"".join(chunks)
+
+
+def _recv(fd):
+    """Read one message from the pipe `fd`; EOFError when its writer is gone."""
+    (length,) = _HEADER.unpack(_read(fd, _HEADER.size))
+    return pickle.loads(_read(fd, length))
+
+
+def _worker_main(jobs_fd, results_fd):
+    """Run the jobs the parent sends, one at a time, until it sends None or goes away: a worker process."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _limit_threads()
+    try:
+        while True:
+            try:
+                message = _recv(jobs_fd)
+            except EOFError:  # the parent is gone
+                return
+            if message is None:
+                return
+            job, outdir, digest, threads = message
+            _send(results_fd, ("start", os.getpid()))
+            _send(results_fd, ("done", run_job(job, outdir, digest, threads=threads)))
+    except (_Terminated, BrokenPipeError):
+        return
+
+
+_WORKER_CODE = "import sys; from imagehead.batch import _worker_main; _worker_main(int(sys.argv[1]), int(sys.argv[2]))"
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[1])
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class _Worker:
+    """A worker of the local pool: a fresh interpreter, fed pickled jobs through a pipe of its own.
+
+    Not a multiprocessing child: those import the caller's main script
+    again (which fails from stdin and needs a ``__main__`` guard), and a
+    fork would copy the caller's threads' locks in whatever state they are.
+    Its end of the results pipe closing tells the parent it died.
+    """
+
+    def __init__(self):
+        jobs_r, self.jobs = os.pipe()
+        self.results, results_w = os.pipe()
+        path = os.pathsep.join(filter(None, [_PACKAGE_ROOT, os.environ.get("PYTHONPATH")]))
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, "-c", _WORKER_CODE, str(jobs_r), str(results_w)], pass_fds=(jobs_r, results_w),
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, env={**os.environ, **_ONE_THREAD,
+                                                                         "PYTHONPATH": path},
+                start_new_session=True)  # a terminal's Ctrl-C reaches the parent, which stops the workers
+        except BaseException:
+            os.close(self.jobs)
+            os.close(self.results)
+            raise
+        finally:
+            os.close(jobs_r)
+            os.close(results_w)
+        self.pid = self.process.pid
+
+    def stop(self, busy):
+        with contextlib.suppress(OSError):
+            if busy:
+                self.process.terminate()
+            else:
+                _send(self.jobs, None)
+        try:
+            self.process.wait(5)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        for fd in (self.jobs, self.results):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
+def _death(exitcode):
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"the worker process died (killed by {name}) while running this job"
+    return f"the worker process died (exit status {exitcode}) while running this job"
+
+
+def _run_local(todo, outdir, workers, threads=None):
+    """Yield ``('start', job, pid)`` and ``('done', job, JobResult)`` as the local pool runs `todo`."""
+    threads = RENDER_THREADS if threads is None else threads
+    pending = collections.deque(todo)
+    idle, busy = [], {}
+    try:
+        while pending or busy:
+            while pending and (idle or len(busy) < workers):
+                worker = idle.pop() if idle else _Worker()
+                job, digest = pending.popleft()
+                try:
+                    _send(worker.jobs, (job, str(outdir), digest, threads))
+                except OSError:  # it died between jobs: the job goes to a fresh worker
+                    pending.appendleft((job, digest))
+                    worker.stop(busy=True)
+                    continue
+                busy[worker] = job
+            ready = set(wait([w.results for w in busy]))
+            for worker in [w for w in busy if w.results in ready]:
+                job = busy[worker]
+                try:
+                    while True:
+                        kind, value = _recv(worker.results)
+                        if kind == "done":
+                            del busy[worker]
+                            idle.append(worker)
+                            yield "done", job, value
+                            break
+                        yield "start", job, value
+                        if not wait([worker.results], 0):
+                            break
+                except EOFError:  # its end of the pipe closed: it died
+                    del busy[worker]
+                    worker.stop(busy=True)
+                    # What it was writing (the output under its temporary name, the video's audio in the
+                    # system's temporary folder) cannot be removed by the dead process itself.
+                    for place in (Path(outdir, job.output.rstrip("/" + os.sep)).parent, tempfile.gettempdir()):
+                        remove_stale_temporaries(place)
+                    yield "done", job, JobResult(job.id, job.line, "failed", job.output, None,
+                                                 _death(worker.process.returncode), worker=str(worker.pid))
+    finally:
+        for worker in idle:
+            worker.stop(busy=False)
+        for worker in busy:
+            worker.stop(busy=True)
+
+
+# --- Dask --------------------------------------------------------------------------------------------------------
+
+
+def _dask_job(job, outdir, digest, client_pid):
+    """Run one job on a Dask worker (thread limits only in a process of the worker's own)."""
+    own_process = os.getpid() != client_pid
+    if own_process:
+        _limit_threads()
+    result = run_job(job, outdir, digest, threads=RENDER_THREADS, record_warnings=own_process)
+    try:
+        from distributed import get_worker
+
+        address = get_worker().address
+    except (ImportError, ValueError):
+        address = result.worker
+    return replace(result, worker=address)
+
+
+def _dask_client(scheduler):
+    """Return ``(client, owned)`` for a scheduler address or a client (owned: ours to close)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MissingDependencyError("--scheduler (a Dask cluster) needs dask.distributed: "
+                                     "pip install 'imagehead[dask]'") from None
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout="20s", set_as_default=False), True
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler {scheduler!r}: {str(exc).splitlines()[0]}") from None
+
+
+def _run_dask(todo, outdir, client):
+    """Yield ``('done', job, JobResult)`` as the Dask cluster of `client` runs `todo`."""
+    from distributed import as_completed
+
+    futures = {}
+    try:
+        for job, digest in todo:
+            future = client.submit(_dask_job, job, str(outdir), digest, os.getpid(), pure=False, retries=0)
+            futures[future] = job
+        for future in as_completed(futures, loop=client.loop):
+            job = futures[future]
+            try:
+                result = future.result()
+            except Exception as exc:  # KilledWorker (the job's workers died), a lost connection, ...
+                result = JobResult(job.id, job.line, "failed", job.output, None, _error_line(exc))
+            yield "done", job, result
+    finally:
+        unfinished = [f for f in futures if not f.done()]
+        if unfinished:
+            client.cancel(unfinished)
+
+
+# --- the batch ---------------------------------------------------------------------------------------------------
+
+
+def _cores():
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def batch(jobs, outdir, *, workers=None, scheduler=None, on_event=None, base=None):
+    """Run every job of a JOBS file, skipping those done already, on a local pool or a Dask cluster.
+
+    Parameters
+    ----------
+    jobs : str or os.PathLike or iterable of dict
+        A JOBS file, CSV with a header row or JSON Lines, one job a row
+        (see :func:`read_jobs`), with the columns :data:`JOB_COLUMNS`:
+        ``id``; the input, ``text`` (speech synthesis), ``audio`` with
+        ``transcript`` (alignment), or ``timings`` (with ``audio``,
+        optionally); and optionally ``output`` (a name inside `outdir`,
+        default ``<id>.mp4``; any output the commands write), ``visemes``,
+        ``mesh``, ``engine``, ``fps``, ``size``, ``voice``, ``tts``,
+        ``articulation``. Relative paths are relative to the JOBS file.
+    outdir : str or os.PathLike
+        Where the outputs, ``report.csv`` and the batch's record go
+        (made if missing; its parent must exist).
+    workers : int, optional
+        Worker processes of the local pool (default: the number of
+        cores). Each keeps the viseme sets it loads for the jobs after,
+        and runs one BLAS, one OpenCV and one render thread (beside the
+        video encoder's), so that N workers scale over N cores.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler's address (``tcp://host:8786``) or a client:
+        the jobs run on that cluster instead (``pip install
+        'imagehead[dask]'``). Its workers must see the jobs' files and
+        `outdir` at the same paths (a shared file system). A job whose
+        worker dies is retried by Dask on another one, up to its
+        ``allowed-failures``, then fails.
+    on_event : callable, optional
+        Called in this thread with each event, a dict as ``imagehead
+        batch --machine-readable`` prints it: ``start`` (the counts),
+        ``progress`` for each job (its ``job`` dict has ``status``
+        'running' with the worker's process id when a local worker takes
+        it; then 'done', 'failed' or 'skipped'), and ``success`` or
+        ``failure`` at the end.
+    base : str or os.PathLike, optional
+        For jobs given as dicts: where their relative paths start.
+
+    Returns
+    -------
+    BatchReport
+
+    Raises
+    ------
+    InputError
+        For a JOBS file that cannot be read as jobs (nothing runs), an
+        `outdir` that cannot be made, `workers` below 1, both `workers`
+        and `scheduler`, or a scheduler that cannot be reached.
+    MissingDependencyError
+        For `scheduler` without dask.distributed installed.
+
+    Notes
+    -----
+    Jobs fail alone: a missing input, an error in the render, or the
+    death of the worker process running it fails that job, never the
+    others. A job is skipped when its output exists and the hash of its
+    inputs' contents and options equals the one recorded when it was
+    last done.
+
+    The local pool's workers are fresh interpreters (``sys.executable``)
+    that import imagehead, not multiprocessing children: the calling
+    script is not imported again, and needs no ``__main__`` guard. They
+    get their jobs through pipes passed by descriptor (POSIX).
+    """
+    started = time.perf_counter()
+    emit = on_event or (lambda event: None)
+    if workers is not None and scheduler is not None:
+        raise InputError("--workers sizes the local pool; a Dask cluster (--scheduler) has its own workers")
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise InputError(f"workers={workers!r} must be a whole number, at least 1")
+    job_list = read_jobs(jobs, base=base)
+    outdir = Path(outdir)
+    try:
+        outdir.mkdir(exist_ok=True)
+    except FileNotFoundError:
+        raise InputError(f"cannot make OUTDIR {str(outdir)!r}: its parent {str(outdir.parent)!r} does not exist") \
+            from None
+    except FileExistsError:
+        raise InputError(f"OUTDIR {str(outdir)!r} is a file, not a directory") from None
+    except OSError as exc:
+        raise InputError(f"cannot make OUTDIR {str(outdir)!r}: {exc.strerror or exc}") from None
+    outdir = outdir.absolute()
+    state = _load_state(outdir)
+    results, todo, digests, keys = {}, [], {}, {}
+    for job in job_list:
+        try:
+            keys[job.id], inputs = _job_hash(job, digests)
+        except InputError as exc:
+            results[job.id] = JobResult(job.id, job.line, "failed", job.output, 0.0, str(exc).splitlines()[0])
+            continue
+        record = state.get(job.id, {})
+        if record.get("key") == keys[job.id] and record.get("output") == job.output and _outputs_exist(job, outdir):
+            results[job.id] = JobResult(job.id, job.line, "skipped", job.output)
+            continue
+        todo.append((job, inputs.get("visemes")))
+    n_workers = min(workers or _cores(), len(todo)) or 1
+    client, owned = _dask_client(scheduler) if scheduler is not None else (None, False)
+    if client is None:
+        where = f"{n_workers} local worker{'s' * (n_workers != 1)}"
+    else:
+        where = f"the Dask cluster at {client.scheduler.address}"
+    skipped = sum(r.status == "skipped" for r in results.values())
+    emit({"type": "start", "file": str(jobs) if isinstance(jobs, (str, os.PathLike)) else "",
+          "jobs": len(job_list), "to_run": len(todo), "skipped": skipped, "failed": len(results) - skipped,
+          "log": {"level": "Info", "message": f"{len(job_list)} jobs: {len(todo)} to run on {where}, {skipped} "
+                  f"skipped, {len(results) - skipped} failed before running (an input missing)"}})
+    finished = 0
+
+    def finish(result):
+        nonlocal finished
+        finished += 1
+        emit(result.event(finished / len(job_list)))
+
+    for result in list(results.values()):
+        finish(result)
+    last_save = time.monotonic()
+    runner = _run_local(todo, outdir, n_workers) if client is None else _run_dask(todo, outdir, client)
+    try:
+        with contextlib.closing(runner):
+            for kind, job, value in runner:
+                if kind == "start":
+                    emit({"type": "progress", "value": round(finished / len(job_list), 4),
+                          "job": {"id": job.id, "line": job.line, "status": "running", "output": job.output,
+                                  "worker": str(value)},
+                          "log": {"level": "Info", "message": f"{job.id}: running on worker {value}"}})
+                    continue
+                results[job.id] = value
+                if value.status == "done":
+                    state[job.id] = {"key": keys[job.id], "output": job.output}
+                else:
+                    state.pop(job.id, None)
+                finish(value)
+                if time.monotonic() - last_save > _STATE_SAVE_S:
+                    _save_state(outdir, state)
+                    last_save = time.monotonic()
+    finally:
+        if owned:
+            client.close()
+        # Also on Ctrl-C: what finished stays recorded, and the report says what did not run.
+        _save_state(outdir, state)
+        unfinished = "the batch was interrupted before this job finished"
+        ordered = tuple(results.get(job.id) or JobResult(job.id, job.line, "failed", job.output, None, unfinished)
+                        for job in job_list)
+        report = BatchReport(ordered, _write_report(outdir, ordered), time.perf_counter() - started)
+    if report.failed:
+        emit({"type": "failure", "reason": f"{len(report.failed)} of {len(job_list)} jobs failed; see {report.report}",
+              "log": {"level": "Error", "message": str(report)}})
+    else:
+        emit({"type": "success", "log": {"level": "Info", "message": str(report)}})
+    return report

@@ -1,0 +1,112 @@
+"""``imagehead batch``: many jobs from a JOBS file, on a local pool or a Dask cluster."""
+
+import sys
+
+import click
+
+from ..batch import batch as run_batch
+from ..errors import ImageheadError
+from ._common import quiet
+from .cues_cmd import emit
+
+
+class _Bar:
+    """One progress bar for the whole batch on a terminal: jobs finished (done and failed), failures, ETA.
+
+    Skipped jobs are left out of its length, so that the ETA counts the jobs that take time.
+    """
+
+    def __init__(self):
+        self.bar, self.failed, self.skipped = None, 0, 0
+
+    def __call__(self, event):
+        if event["type"] == "start":
+            self.skipped = event["skipped"]
+            if event["jobs"] > self.skipped:
+                self.bar = click.progressbar(length=event["jobs"] - self.skipped, label="batch", file=sys.stderr,
+                                             show_pos=True, item_show_func=lambda text: text)
+                self.bar.__enter__()
+            return
+        job = event.get("job")
+        if job is None or job["status"] == "running":
+            return
+        if job["status"] == "skipped":
+            return
+        self.failed += job["status"] == "failed"
+        if self.bar is not None:
+            skipped = f", {self.skipped} skipped" if self.skipped else ""
+            self.bar.update(1, f"{self.failed} failed{skipped}")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None
+
+
+@click.command("batch")
+@click.argument("jobs", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False), metavar="OUTDIR",
+              help="Folder for the outputs, report.csv and the batch's record (made if missing).")
+@click.option("--workers", type=click.IntRange(min=1), metavar="N",
+              help="Worker processes of the local pool (default: one per core).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Run on a Dask cluster (tcp://HOST:PORT) instead; needs imagehead[dask] and the jobs' files "
+              "and OUTDIR at the same paths on its workers.")
+@click.option("--machine-readable", is_flag=True,
+              help="Report start, each job's progress, success or failure as JSON lines on stderr.")
+@click.pass_context
+def batch(ctx, jobs, outdir, workers, scheduler, machine_readable):
+    """Render every job of JOBS (CSV with a header row, or JSON Lines) into OUTDIR.
+
+    One job a row: id; text (speech synthesis), audio with transcript
+    (alignment), or timings (with audio, optionally); optionally output (a
+    name inside OUTDIR, default <id>.mp4: video, frames, track or cues),
+    visemes, mesh, engine, fps, size, voice, tts, articulation. Relative
+    paths are relative to JOBS. A job whose input is missing, whose render
+    fails or whose worker dies fails alone. OUTDIR/report.csv lists every
+    job: id, line, status (done, failed, skipped), output, seconds, error.
+    A rerun skips the jobs whose output exists and whose inputs and options
+    are unchanged. Exit status: 0 all done or skipped, 1 some failed, 2 a
+    bad JOBS file.
+
+    \b
+    Examples:
+      imagehead batch lines.csv -o out/
+      imagehead batch lines.jsonl -o out/ --workers 4
+      imagehead batch lines.csv -o /shared/out --scheduler tcp://scheduler:8786
+
+    \b
+    lines.csv:
+      id,text,output,size
+      hello,hello world,hello.mp4,256
+      bye,goodbye,bye.json,
+    """
+    show = not machine_readable and not quiet()
+    bar = _Bar() if show and sys.stderr.isatty() else None
+
+    def on_event(event):
+        if machine_readable:
+            emit(event.pop("type"), **event)
+        elif bar is not None:
+            bar(event)
+
+    try:
+        report = run_batch(jobs, outdir, workers=workers, scheduler=scheduler, on_event=on_event)
+    except ImageheadError as exc:
+        message = str(exc).splitlines()[0]
+        if machine_readable:
+            emit("failure", reason=message)
+        error = click.UsageError(message, ctx)
+        error.reported = machine_readable  # the failure event is out already
+        raise error from None
+    finally:
+        if bar is not None:
+            bar.close()
+    if show:
+        for result in report.results:
+            for warning in result.warnings:
+                click.echo(f"imagehead: warning: job {result.id}: {warning}", err=True)
+        for result in report.failed:
+            click.echo(f"imagehead: job {result.id} (line {result.line}) failed: {result.error}", err=True)
+        click.echo(f"imagehead: {report}", err=True)
+    ctx.exit(report.exit_status)

@@ -1,0 +1,232 @@
+import csv
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import imagehead
+from imagehead import InputError
+from imagehead.batch import REPORT_NAME, STATE_NAME, read_jobs
+from imagehead.cli import main
+from imagehead.speech import write_audio
+
+from .conftest import DATA, GRID
+
+FIVE = {"hello": "hello.json", "bob": "bob.mp4", "cues": "cues.tsv", "stiff": "stiff.json", "take": "take.json"}
+
+
+def run(*args):
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    # An exit status, never an exception that escaped (the runner reports those as status 1 too).
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    return result
+
+
+def report(outdir):
+    with open(outdir / REPORT_NAME, newline="", encoding="utf-8") as handle:
+        return {row["id"]: row for row in csv.DictReader(handle)}
+
+
+def write_csv(path, rows):
+    columns = list(dict.fromkeys(column for row in rows for column in row))
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+@pytest.fixture
+def jobs_dir(tmp_path, face):
+    """Seven jobs beside their inputs: five that render, one whose audio is missing, one that fails in the render.
+
+    The failing render: a viseme set whose bilabial image is cut short. Its
+    header is intact, so the set loads (and a track file would render); the
+    pixels are read, and fail, only when a video frame needs them.
+    """
+    image = face / "bilabial.png"
+    image.write_bytes(image.read_bytes()[:20000])
+    shutil.copy(DATA / "hts_fullcontext.lab", tmp_path / "hello.lab")
+    shutil.copy(GRID / "swwp2s.wav", tmp_path / "take.wav")
+    write_csv(tmp_path / "jobs.csv", [
+        {"id": "hello", "text": "hello", "output": "hello.json"},
+        {"id": "bob", "text": "bob", "size": "128"},  # default output: bob.mp4
+        {"id": "cues", "timings": "hello.lab", "output": "cues.tsv"},
+        {"id": "missing", "audio": "nothere.wav", "transcript": "hello", "output": "missing.json"},
+        {"id": "broken", "text": "bob", "visemes": "face", "size": "128", "output": "broken.mp4"},
+        {"id": "stiff", "text": "ok", "engine": "constrained", "articulation": "0.3", "output": "stiff.json"},
+        {"id": "take", "audio": "take.wav", "transcript": "set white with p two soon", "output": "take.json"},
+    ])
+    return tmp_path
+
+
+def test_seven_jobs_five_outputs_two_failures_then_a_rerun_skips_and_retries(jobs_dir):
+    out = jobs_dir / "out"
+    result = run("batch", jobs_dir / "jobs.csv", "-o", out)
+    assert result.exit_code == 1, result.output
+    rows = report(out)
+    assert list(rows) == ["hello", "bob", "cues", "missing", "broken", "stiff", "take"]
+    assert {k: r["status"] for k, r in rows.items() if r["status"] == "done"} == dict.fromkeys(FIVE, "done")
+    assert all((out / name).is_file() and (out / name).stat().st_size > 0 for name in FIVE.values())
+    assert sorted(p.name for p in out.iterdir()) == sorted([*FIVE.values(), REPORT_NAME, STATE_NAME])
+    assert rows["missing"]["status"] == "failed" and rows["missing"]["line"] == "5"
+    assert rows["missing"]["error"] == f"the audio file {str(jobs_dir / 'nothere.wav')!r} does not exist"
+    assert rows["broken"]["status"] == "failed" and rows["broken"]["line"] == "6"
+    assert rows["broken"]["error"].startswith("cannot read the pixels of image") and "truncated" in rows["broken"]["error"]
+    assert "job broken (line 6) failed: cannot read the pixels" in result.output
+    assert float(rows["bob"]["seconds"]) > 0
+    video = (out / "bob.mp4").read_bytes()
+
+    again = run("batch", jobs_dir / "jobs.csv", "-o", out)
+    assert again.exit_code == 1, again.output
+    rows = report(out)
+    assert {k: r["status"] for k, r in rows.items()} == {**dict.fromkeys(FIVE, "skipped"), "missing": "failed",
+                                                         "broken": "failed"}
+    assert rows["broken"]["error"].startswith("cannot read the pixels")  # retried: it failed in the render again
+    assert "0 done, 2 failed, 5 skipped" in again.output
+
+    # The missing audio appears and one text changes: those two are redone, the rest still skipped.
+    spoken = imagehead.utterance_from_text("hello")
+    write_audio(jobs_dir / "nothere.wav", spoken.audio, spoken.sr)
+    with open(jobs_dir / "jobs.csv", newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    rows[0]["text"] = "hello there"
+    write_csv(jobs_dir / "jobs.csv", rows)
+    third = run("batch", jobs_dir / "jobs.csv", "-o", out)
+    assert third.exit_code == 1, third.output
+    statuses = {k: r["status"] for k, r in report(out).items()}
+    assert statuses == {"hello": "done", "bob": "skipped", "cues": "skipped", "missing": "done", "broken": "failed",
+                        "stiff": "skipped", "take": "skipped"}
+    assert (out / "bob.mp4").read_bytes() == video
+
+
+def test_changed_input_contents_and_a_lost_output_are_redone(tmp_path):
+    shutil.copy(DATA / "hts_fullcontext.lab", tmp_path / "a.lab")
+    jobs = write_csv(tmp_path / "jobs.csv", [{"id": "a", "timings": "a.lab", "output": "a.json"},
+                                             {"id": "b", "text": "bee", "output": "b.json"}])
+    out = tmp_path / "out"
+    assert imagehead.batch(jobs, out, workers=1).exit_status == 0
+    text = (tmp_path / "a.lab").read_text()
+    (tmp_path / "a.lab").write_text(text.replace("6200000", "6300000"))  # same name, other contents
+    (out / "b.json").unlink()
+    done = imagehead.batch(jobs, out, workers=1)
+    assert [r.status for r in done.results] == ["done", "done"]
+    assert [r.status for r in imagehead.batch(jobs, out, workers=1).results] == ["skipped", "skipped"]
+
+
+@pytest.mark.parametrize(("content", "suffix", "message"), [
+    ("id,text,speed\na,hello,2\n", ".csv", r"line 1: unknown column 'speed'"),
+    ("hello world\n", ".csv", r"line 1: unknown column 'hello world'; the first line must be the header"),
+    ("id,text,output\na,hello,a.json\n\nb,,b.json\n", ".csv", r"line 4: the row has no input"),
+    ('{"id": "a", "text": "hi"}\n{"id": "b", "text": \n', ".jsonl", r"line 2: not JSON"),
+    ('{"id": "a", "text": "hi", "audio": "a.wav"}\n', ".jsonl", r"line 1: give one input.*text and audio"),
+    ("id,text\na,hi\na,ho\n", ".csv", r"line 3: id 'a' is the id of .* line 2 too"),
+    ("id,text,output\na,hi,../a.mp4\n", ".csv", r"line 2: output '../a.mp4' must be a name inside OUTDIR"),
+    ("id,text,output\na,hi,a.xyz\n", ".csv", r"line 2: cannot write 'a.xyz'"),
+    ("id,text,engine,articulation\na,hi,dominance,0.3\n", ".csv", r"line 2: articulation is an option of the "
+     "constrained engine"),
+    ("id,timings,voice\na,a.lab,en\n", ".csv", r"line 2: voice chooses the speech synthesis of text"),
+    ("id,text,fps\na,hi,fast\n", ".csv", r"line 2: fps='fast' must be a number"),
+    ("id,text\n", ".csv", r"has no jobs"),
+])
+def test_a_bad_jobs_file_is_refused_whole_naming_the_line(tmp_path, content, suffix, message):
+    jobs = tmp_path / f"jobs{suffix}"
+    jobs.write_text(content)
+    with pytest.raises(InputError, match=message):
+        imagehead.batch(jobs, tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+    result = run("batch", jobs, "-o", tmp_path / "out")
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("imagehead batch: error: ")
+    assert re.search(message, lines[0])
+
+
+def test_rows_as_dicts_and_json_lines_read_the_same(tmp_path):
+    rows = [{"id": 1, "text": "hi", "fps": 30, "size": 128, "output": "one.json"},
+            {"id": "two", "timings": "a.lab", "mesh": "sample", "output": "two.glb"}]
+    (tmp_path / "jobs.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
+    from_file = read_jobs(tmp_path / "jobs.jsonl")
+    from_dicts = read_jobs(rows, base=tmp_path)
+    assert from_file == from_dicts
+    assert from_file[0].fields == {"text": "hi", "fps": 30.0, "size": "128", "engine": "dominance"}
+    assert from_file[1].fields["timings"] == str(tmp_path / "a.lab") and from_file[1].mode == "mesh"
+    with pytest.raises(InputError, match="workers sizes the local pool"):
+        imagehead.batch(rows, tmp_path / "out", workers=2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_a_killed_worker_fails_only_its_job(tmp_path):
+    long_text = "the quick brown fox jumps over the lazy dog. " * 6  # a few seconds of rendering: time to kill it
+    rows = [{"id": "victim", "text": long_text, "size": "128", "output": "victim.mp4"},
+            *({"id": word, "text": word, "output": f"{word}.json"} for word in ("one", "two", "three"))]
+    out, killed = tmp_path / "out", []
+
+    def on_event(event):
+        job = event.get("job", {})
+        if job.get("id") == "victim" and job["status"] == "running":
+            pid = int(job["worker"])
+            # Mid-job: once the video is being written under its temporary name.
+            deadline = time.monotonic() + 30
+            while not list(out.glob(f".imagehead-{pid}-*.part.mp4")) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            killed.append(list(out.glob(f".imagehead-{pid}-*")))
+            os.kill(pid, signal.SIGKILL)
+
+    done = imagehead.batch(rows, out, workers=2, on_event=on_event)
+    statuses = {r.id: r.status for r in done.results}
+    assert statuses == {"victim": "failed", "one": "done", "two": "done", "three": "done"}, done.results
+    assert done.results[0].error == "the worker process died (killed by SIGKILL) while running this job"
+    assert done.exit_status == 1 and len(killed) == 1 and killed[0], "the victim was not writing when killed"
+    # What the killed worker was writing is gone: the video under its temporary name, the audio beside it.
+    assert sorted(p.name for p in out.iterdir()) == sorted(["one.json", "two.json", "three.json", REPORT_NAME,
+                                                            STATE_NAME])
+    pid = int(done.results[0].worker)
+    assert not list(Path(tempfile.gettempdir()).glob(f".imagehead-{pid}-*"))
+
+
+def test_machine_readable_events_from_a_real_process(jobs_dir):
+    command = [shutil.which("imagehead")] if shutil.which("imagehead") else [sys.executable, "-m", "imagehead"]
+    jobs = write_csv(jobs_dir / "two.csv", [{"id": "hello", "text": "hello", "output": "hello.json"},
+                                            {"id": "missing", "audio": "nothere.wav", "transcript": "hi"}])
+    done = subprocess.run([*command, "batch", str(jobs), "-o", str(jobs_dir / "out"), "--machine-readable"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1, done.stderr
+    events = [json.loads(line) for line in done.stderr.splitlines()]
+    assert events[0]["type"] == "start" and events[0]["jobs"] == 2
+    assert events[-1]["type"] == "failure" and "1 of 2 jobs failed" in events[-1]["reason"]
+    finished = {e["job"]["id"]: e["job"] for e in events if e["type"] == "progress" and e["job"]["status"] != "running"}
+    assert finished["hello"]["status"] == "done" and finished["missing"]["status"] == "failed"
+    assert events[-2]["value"] == 1.0
+    bad = subprocess.run([*command, "batch", str(jobs_dir / "hello.lab"), "-o", str(jobs_dir / "x"),
+                          "--machine-readable"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2
+    first, message = bad.stderr.splitlines()
+    assert json.loads(first)["type"] == "failure" and "line 1: unknown column" in json.loads(first)["reason"]
+    assert message.startswith("imagehead batch: error: ")
+
+
+def test_a_dask_cluster_gives_the_local_pools_bytes(jobs_dir):
+    distributed = pytest.importorskip("distributed")
+    rows = [{"id": "bob", "text": "bob", "size": "128"}, {"id": "hello", "text": "hello", "output": "hello.json"},
+            {"id": "cues", "timings": "hello.lab", "output": "cues.tsv"},
+            {"id": "broken", "text": "bob", "visemes": "face", "size": "128", "output": "broken.mp4"}]
+    jobs = write_csv(jobs_dir / "four.csv", rows)
+    local = imagehead.batch(jobs, jobs_dir / "local", workers=2)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        result = run("batch", jobs, "-o", jobs_dir / "dask", "--scheduler", cluster.scheduler_address)
+    assert result.exit_code == 1, result.output
+    assert [r.status for r in local.results] == ["done", "done", "done", "failed"]
+    on_dask = report(jobs_dir / "dask")
+    for name in ("bob.mp4", "hello.json", "cues.tsv"):
+        assert (jobs_dir / "dask" / name).read_bytes() == (jobs_dir / "local" / name).read_bytes(), name
+    assert on_dask["broken"]["error"] == local.results[3].error
+    assert [row["status"] for row in on_dask.values()] == ["done", "done", "done", "failed"]
