@@ -4,13 +4,19 @@ from .shape import fit_shape_model
 from .speech.edges import trim_to_speech
 from .trajectory import TargetRules, get_engine, make_targets, synthesize_track
 from .visemes import load_visemes
+from .visemes.template import NON_SPEECH
 
 __all__ = ["animate", "shape_model"]
 
 
 def shape_model(visemes, *, variance=0.99, n_components=None):
-    """Fit the PCA shape model of a viseme set's geometries (thesis 6.2, fig. 6.5)."""
-    return fit_shape_model(visemes.points, variance=variance, n_components=n_components)
+    """Fit the PCA shape model of a viseme set's geometries (thesis 6.2, fig. 6.5).
+
+    Non-speech images (:data:`~imagehead.visemes.template.NON_SPEECH`, a
+    blink) are left out: speech never moves towards them.
+    """
+    speech = [k for k, label in enumerate(visemes.labels) if label not in NON_SPEECH]
+    return fit_shape_model(visemes.points[speech], variance=variance, n_components=n_components)
 
 
 def animate(utterance, visemes=None, *, engine="dominance", fps=25.0, variance=0.99, n_components=None,

@@ -5,21 +5,24 @@ mesh) yields frames, and the sink registered for the output's suffix takes
 them (see :mod:`imagehead.render.sinks`).
 """
 
+import dataclasses
 import logging
 import os
 import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import cues as _cues  # noqa: F401 - registers the cue-file sinks
 from . import mesh as _mesh  # noqa: F401 - registers the GLB and mesh-sequence sinks
 from .animate import animate, shape_model
 from .errors import InputError
+from .liveliness import liveliness
 from .render import FoldWarning, FrameRenderer, RenderJob, check_output
 from .render import output_size as resolve_size
-from .speech import utterance_from_audio, utterance_from_text, utterance_from_timings
+from .speech import recognize_file, utterance_from_audio, utterance_from_text, utterance_from_timings
 from .summary import Summary
 from .visemes import load_visemes
 
@@ -94,7 +97,8 @@ def render_track(track, output, *, utterance, face, renderer, progress=None, sin
 
 
 def synthesize(utterance, output, *, visemes=None, mesh=None, engine="dominance", fps=25.0, size=None,
-               variance=0.99, kernel=None, progress=None, inputs=(), rules=None, workers=None, **engine_options):
+               variance=0.99, kernel=None, progress=None, inputs=(), rules=None, workers=None, still=False, seed=0,
+               head_motion=1.0, **engine_options):
     """Render an Utterance on a face into `output`.
 
     Parameters
@@ -129,6 +133,14 @@ def synthesize(utterance, output, *, visemes=None, mesh=None, engine="dominance"
     workers : int, optional
         Threads rendering frames (default :data:`RENDER_WORKERS`); the
         output is byte-identical whatever the count.
+    still : bool
+        No blinks, head motion or brows (:mod:`imagehead.liveliness`): the
+        face as drawn, but for the mouth.
+    seed : int
+        Seed of the blinks and the head's drift: the same seed, the same frames.
+    head_motion : float
+        0 to 1: how much the head moves (0 keeps it still, blinks and brows
+        stay).
     **engine_options
         The engine's options (``articulation``, ``relax``... for 'constrained').
 
@@ -167,8 +179,23 @@ def synthesize(utterance, output, *, visemes=None, mesh=None, engine="dominance"
         renderer = MeshRenderer(face, model, size=(width, height))
     else:
         renderer = FrameRenderer(face, model, size=(width, height), kernel=kernel or "tps")
+    track, life_notes = _alive(track, utterance, renderer, still=still, seed=seed, head_motion=head_motion)
     return _render(track, output, utterance, face, renderer, sink, progress, started, engine=track.engine,
-                   n_phones=len(utterance), notes=track.notes(), workers=workers)
+                   n_phones=len(utterance), notes=(*track.notes(), *life_notes), workers=workers)
+
+
+def _alive(track, utterance, renderer, *, still, seed, head_motion):
+    """Return the track with its blinks, head motion and brows (none with `still`), and notes for the user."""
+    if still:
+        return track, ()
+    if isinstance(head_motion, bool) or not isinstance(head_motion, (int, float)) or not 0 <= head_motion <= 1:
+        raise InputError(f"head_motion={head_motion!r} (--head-motion) must be a number from 0 to 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed={seed!r} (--seed) must be a whole number, 0 or more")
+    blinks = getattr(renderer, "blinks", False)
+    life = liveliness(utterance, track.times, seed=int(seed), head_motion=float(head_motion), blinks=blinks)
+    notes = () if blinks else (getattr(renderer, "no_blinks", "the face has no eyelids to blink with"),)
+    return dataclasses.replace(track, life=life), notes
 
 
 def _render(track, output, utterance, face, renderer, sink, progress, started, *, engine, n_phones, notes,
@@ -190,7 +217,7 @@ def _render(track, output, utterance, face, renderer, sink, progress, started, *
 
 
 def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, variance=0.99, kernel=None,
-           rules=None, workers=None, **engine_options):
+           rules=None, workers=None, still=False, seed=0, head_motion=1.0, **engine_options):
     """Yield the frames of an utterance as they are made: ``(time, frame)`` pairs.
 
     For live sinks (a virtual camera, a network stream): the first frame
@@ -201,7 +228,7 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
     Parameters
     ----------
     utterance : Utterance
-    visemes, engine, fps, size, variance, kernel, rules, workers, **engine_options
+    visemes, engine, fps, size, variance, kernel, rules, workers, still, seed, head_motion, **engine_options
         As for :func:`synthesize`.
 
     Yields
@@ -222,6 +249,7 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
     model = shape_model(face, variance=variance)
     track = animate(utterance, face, engine=engine, fps=fps, model=model, rules=rules, **engine_options)
     renderer = FrameRenderer(face, model, size=(width, height), kernel=kernel or "tps")
+    track, _ = _alive(track, utterance, renderer, still=still, seed=seed, head_motion=head_motion)
     with threadpool_limits(1, user_api="blas"):
         yield from zip(track.times.tolist(), renderer.frames(track, workers=RENDER_WORKERS if workers is None
                                                               else workers), strict=True)
@@ -257,14 +285,26 @@ def say(text, output, *, tts="espeak", voice=None, rate=175, **options):
     return synthesize(utterance_from_text(text, tts=tts, voice=voice, rate=rate), output, **options)
 
 
-def sync(audio, text, output, *, force=False, **options):
+def sync(audio, text, output, *, force=False, language=None, **options):
     """Align recorded speech to its transcript and render it. Options as for :func:`synthesize`.
 
     `force` renders even when the transcript covers much less than the
     speech in the audio (see :func:`imagehead.utterance_from_audio`).
+
+    With `text` None the words are recognised first (US English only; see
+    :func:`imagehead.speech.recognize`): the summary's first note then says
+    that no transcript was given and what was recognised. `language` is the
+    speech's, if known: recognition refuses any but English.
     """
     _check_early(output, options, [audio])
-    return synthesize(utterance_from_audio(audio, text, force=force), output, inputs=[audio], **options)
+    if text is not None:
+        return synthesize(utterance_from_audio(audio, text, force=force), output, inputs=[audio], **options)
+    if force:
+        raise InputError("force= (--force) accepts a transcript that covers too little of the speech; without a "
+                         "transcript there is none to accept")
+    recognition = recognize_file(audio, language=language)
+    summary = synthesize(recognition.utterance, output, inputs=[audio], **options)
+    return dataclasses.replace(summary, notes=(recognition.note(), *summary.notes))
 
 
 def render_timings(timings, output, *, audio=None, tier=None, alphabet="arpabet", **options):

@@ -227,12 +227,14 @@ def test_the_mouth_closes_when_the_voice_stops_and_trimming_can_be_turned_off(tm
 
 
 @pytest.mark.parametrize("engine", engine_names())
-def test_every_bilabial_still_closes_with_every_engine(bilabial_sentence, engine):
+def test_every_bilabial_still_closes_with_every_engine(bilabial_sentence, engine, request):
     v = load_visemes()
     model = shape_model(v)
+    # Concatenation needs captured motion: the GRID speaker's, retargeted onto the sample face.
+    options = {"corpus": request.getfixturevalue("captured")[0] / "motion"} if engine == "concatenate" else {}
     # Sampled finely: a 17 ms /b/ can fall between two video frames for an
     # engine that only passes through it (interpolate).
-    track = animate(bilabial_sentence, v, model=model, engine=engine, fps=400)
+    track = animate(bilabial_sentence, v, model=model, engine=engine, fps=400, **options)
     centres = [0.5 * (a + b) for p, a, b in bilabial_sentence if p in ("p", "b", "m")]
     assert len(centres) >= 10
     at = gap_of(v, model, track.params[[int(np.argmin(abs(track.times - c))) for c in centres]])

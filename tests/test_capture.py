@@ -21,7 +21,7 @@ def test_capture_makes_a_set_that_loads_and_says_what_it_filled(captured):
     v = imagehead.load_visemes(out)
     # The ten visemes, and the frame with the eyes most closed (swwp2s blinks three times).
     assert set(v.labels) == {"rest", "bilabial", "labiodental", "dental", "alveolar", "postalveolar", "velar",
-                             "rounded", "spread", "open", "eyes_closed"}
+                             "rounded", "spread", "open", "blink"}
     # The clips have no f or v: labiodental is filled from the nearest class, and the user is told.
     assert "labiodental (from bilabial)" in result.output and "1 filled" in result.output
     manifest = json.loads((out / "visemes.json").read_text())
@@ -46,10 +46,10 @@ def test_the_chosen_frames_show_their_visemes(captured):
     assert np.abs(corners - corners[0]).max() < 1.0
 
 
-def test_the_eyes_closed_image_is_the_rest_image_with_the_blinks_eyes(captured):
+def test_the_blink_image_is_the_rest_image_with_the_blinks_eyes(captured):
     out, _ = captured
     v = imagehead.load_visemes(out)
-    rest, closed = v.image("rest"), v.image("eyes_closed")
+    rest, closed = v.image("rest"), v.image("blink")
     changed = np.abs(closed - rest).max(axis=2) > 2 / 255
     ys, xs = np.nonzero(changed)
     eyes = v.geometry("rest")[[v.names.index(n) for n in ("eye_l_outer", "eye_l_inner", "eye_r_inner", "eye_r_outer")]]
@@ -57,7 +57,15 @@ def test_the_eyes_closed_image_is_the_rest_image_with_the_blinks_eyes(captured):
     assert changed.sum() > 50  # the lids moved
     assert ys.max() < nose[1]  # nothing below the nose changed: the mouth is the rest's
     assert eyes[:, 0].min() - 20 < xs.min() and xs.max() < eyes[:, 0].max() + 20
-    assert np.array_equal(v.geometry("eyes_closed"), v.geometry("rest"))
+    # Its points are the rest's but for the eyelids, which are shut: each upper lid is near its lower one.
+    lids = [v.names.index(n) for n in ("eyelid_l_upper", "eyelid_l_lower", "eyelid_r_upper", "eyelid_r_lower")]
+    others = np.setdiff1d(np.arange(len(v.names)), lids)
+    assert np.array_equal(v.geometry("blink")[others], v.geometry("rest")[others])
+    gap = lambda g: g[lids[1::2], 1] - g[lids[0::2], 1]  # noqa: E731
+    assert (gap(v.geometry("blink")) < 0.5 * gap(v.geometry("rest"))).all()
+    # Every speech image has the rest image's eyelids: its eyes are the rest frame's.
+    speech = [label for label in v.labels if label != "blink"]
+    assert all(np.array_equal(v.geometry(label)[lids], v.geometry("rest")[lids]) for label in speech)
 
 
 def test_the_captured_set_says_bob_bought_a_map_with_closed_lips(captured, tmp_path):

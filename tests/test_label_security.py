@@ -101,7 +101,7 @@ def test_the_preview_renders_nothing_outside_the_set(server, face, tmp_path, kin
 @pytest.mark.parametrize(("change", "expect"), [
     (lambda d: d["visemes"][9]["points"].__setitem__(40, [float("nan"), 1]), "x must be a finite number, got nan"),
     (lambda d: d["visemes"][9]["points"].__setitem__(40, [1, float("inf")]), "y must be a finite number, got inf"),
-    (lambda d: d["visemes"][9]["points"].append([1, 2]), "visemes[9].points: 53 points, the landmarks list has 52"),
+    (lambda d: d["visemes"][9]["points"].append([1, 2]), "visemes[9].points: 57 points, the landmarks list has 56"),
     (lambda d: d.update(visemes=5), "visemes: must be a list"),
     (lambda d: d.update(landmarks="x"), "landmarks: must be a non-empty list"),
     (lambda d: d["visemes"][9].update(image="../../etc/passwd"), "is outside the set's directory"),

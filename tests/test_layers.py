@@ -57,7 +57,7 @@ def still_box(visemes):
 def test_pixels_outside_the_moving_region_are_the_base_images_in_every_frame(sets, tmp_path, which):
     visemes = sets[which]
     out = tmp_path / "frames"
-    result = CliRunner().invoke(main, ["say", SENTENCES[0], "--visemes", str(visemes.root), "-o", str(out)])
+    result = CliRunner().invoke(main, ["say", SENTENCES[0], "--visemes", str(visemes.root), "--still", "-o", str(out)])
     assert result.exit_code == 0, result.output
     base = np.round(np.clip(visemes.image(visemes.rest), 0, 1) * 255).astype(np.uint8)
     x0, y0, x1, y1 = still_box(visemes)

@@ -38,7 +38,7 @@ def test_every_problem_is_returned_each_naming_its_field(face):
     data["image_size"] = [512, 0]
     data["map"] = "nope"
     problems = validate_manifest(data, face)
-    assert "visemes[3].points: 51 points, the landmarks list has 52 (viseme 'dental')" in problems
+    assert "visemes[3].points: 55 points, the landmarks list has 56 (viseme 'dental')" in problems
     assert "visemes[2].points[5]: x must be a finite number, got nan (viseme 'labiodental')" in problems
     assert "visemes[4].points[40]: x must be a finite number, got '12' (viseme 'alveolar')" in problems
     assert "visemes[5].points[41]: x must be a finite number, got inf (viseme 'postalveolar')" in problems
@@ -57,9 +57,9 @@ def test_the_loader_raises_the_first_problem_and_counts_the_others(face):
     with pytest.raises(InputError) as caught:
         load_visemes(write(face, data))
     first, *rest = str(caught.value).splitlines()
-    assert first == (f"{face / 'visemes.json'}: visemes[3].points: 51 points, the landmarks list has 52 "
+    assert first == (f"{face / 'visemes.json'}: visemes[3].points: 55 points, the landmarks list has 56 "
                      "(viseme 'dental') (and 2 more problems)")
-    assert rest == ["visemes[5].points: 53 points, the landmarks list has 52 (viseme 'postalveolar')",
+    assert rest == ["visemes[5].points: 57 points, the landmarks list has 56 (viseme 'postalveolar')",
                     "visemes[7].points[0]: x must be a finite number, got 'x' (viseme 'rounded')"]
 
 

@@ -114,8 +114,8 @@ def test_a_moved_head_is_registered_back_to_the_rest_image(moved, caplog):
         assert difference.mean() < 1 / 255, label
     assert visemes.image("rest").tobytes() == read_image(moved / "rest.png").tobytes()
     notes = [r.getMessage() for r in caplog.records if r.name == "imagehead.visemes"]
-    assert len(notes) == 1 and notes[0].endswith("registered 3 of 10 images to 'rest' "
-                                                 "(largest shift 6.8 px, rotation 1.5 deg)"), notes
+    assert len(notes) == 1 and notes[0].endswith("registered 3 of 11 images to 'rest' "
+                                                 "(largest shift 6.9 px, rotation 1.5 deg)"), notes
 
 
 def test_a_registered_set_saves_the_points_of_its_files(moved, tmp_path):
@@ -139,7 +139,7 @@ def test_align_writes_a_set_with_nothing_left_to_register(moved, tmp_path):
     result = run("align", moved, "-o", out)
     assert result.exit_code == 0, result.output
     assert result.output.strip().splitlines() == [
-        f"registered 3 of 10 images to 'rest' (largest shift 6.8 px, rotation 1.5 deg) -> {out}"]
+        f"registered 3 of 11 images to 'rest' (largest shift 6.9 px, rotation 1.5 deg) -> {out}"]
     aligned, sample = load_visemes(out), load_visemes()
     assert aligned.transforms == {}
     facial = fixed_facial(aligned)
@@ -183,7 +183,7 @@ def test_align_as_a_subprocess(moved, tmp_path):
     command = [shutil.which("imagehead")] if shutil.which("imagehead") else [sys.executable, "-m", "imagehead"]
     done = subprocess.run([*command, "align", str(moved), "-o", str(tmp_path / "a")], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert done.stderr.startswith("registered 3 of 10 images")
+    assert done.stderr.startswith("registered 3 of 11 images")
     bad = subprocess.run([*command, "align", str(tmp_path / "none"), "-o", str(tmp_path / "b")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
@@ -219,7 +219,7 @@ def test_one_misplaced_fixed_landmark_is_named_with_its_residual(moved):
         entry["points"][k][0] += 3.0
 
     edit(moved, misplace)
-    with pytest.raises(InputError, match=r"fixed landmark 'eye_l_outer' moves by 3\.\d\d px between visemes\[0\] "
+    with pytest.raises(InputError, match=r"fixed landmark 'eye_l_outer' moves by (2\.9|3\.0)\d px between visemes\[0\] "
                                          r"and visemes\[9\] even after registering") as caught:
         load_visemes(moved)
     assert "more problem" not in str(caught.value)
@@ -254,7 +254,7 @@ def test_align_without_exposure_copies_an_image_the_head_did_not_move_in(face, t
     assert (tmp_path / "plain" / "velar.png").read_bytes() == (face / "velar.png").read_bytes()
     result = run("align", face, "-o", tmp_path / "matched")
     assert result.exit_code == 0
-    assert result.output.strip() == f"nothing to register among the 10 images; exposure matched in 1 -> {tmp_path / 'matched'}"
+    assert result.output.strip() == f"nothing to register among the 11 images; exposure matched in 1 -> {tmp_path / 'matched'}"
     assert load_visemes(tmp_path / "matched").exposure("velar") is None
 
 
@@ -305,7 +305,8 @@ def test_other_coincident_landmarks_are_still_refused(face):
 def test_a_set_may_add_the_teeth_landmarks(face):
     def teeth(data):
         for name, group, fixed in OPTIONAL_LANDMARKS:
-            data["landmarks"].append({"name": name, "group": group, "fixed": fixed})
+            if group == "teeth":  # the sample has its eyelids already
+                data["landmarks"].append({"name": name, "group": group, "fixed": fixed})
         for entry in data["visemes"]:
             upper, lower = entry["points"][index(data, "upper_inner_mid")], entry["points"][index(data, "lower_inner_mid")]
             entry["points"] += [[upper[0] + 3, upper[1] + 1], [lower[0] + 3, lower[1] - 1]]

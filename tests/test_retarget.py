@@ -142,8 +142,8 @@ def test_landmarks_the_capture_lacks_follow_their_neighbours(visemes):
 
 def test_too_few_shared_landmarks_is_an_error(visemes):
     capture = make_capture(visemes)
-    keep = [k for k, name in enumerate(capture.names) if not name.startswith(("jaw", "cheek", "upper", "lower",
-                                                                               "inner", "mouth"))]
+    keep = [k for k, name in enumerate(capture.names)
+            if not name.startswith(("jaw", "cheek", "upper", "lower", "inner", "mouth", "eyelid"))]
     keep += [capture.names.index(name) for name in ("upper_inner_mid", "lower_inner_mid")]
     few = Capture(capture.times, capture.points[:, keep], tuple(capture.names[k] for k in keep), capture.pose,
                   FPS, capture.size)
@@ -176,10 +176,10 @@ def test_a_neutral_given_as_a_frame_or_a_geometry(visemes):
         retarget(capture, visemes, neutral=47)
     with pytest.raises(imagehead.InputError, match="no face was found on frame 5"):
         retarget(capture, visemes, neutral=5)
-    with pytest.raises(imagehead.InputError, match=r"finite \(44, 2\) geometry"):
+    with pytest.raises(imagehead.InputError, match=rf"finite \({len(capture.names)}, 2\) geometry"):
         retarget(capture, visemes, neutral=np.zeros((3, 2)))
     with pytest.raises(imagehead.InputError, match="cannot map the capture"):
-        retarget(capture, visemes, neutral=np.zeros((44, 2)))  # every landmark in one place
+        retarget(capture, visemes, neutral=np.zeros((len(capture.names), 2)))  # every landmark in one place
 
 
 def test_frames_without_a_face_are_interpolated_and_held_at_the_ends(visemes, model):

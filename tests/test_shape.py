@@ -31,8 +31,9 @@ def test_variance_and_component_count_are_configurable():
     assert shape_model(v, variance=0.9).n_components == 2
     assert shape_model(v, n_components=6).n_components == 6
     full = shape_model(v, variance=1.0)
-    assert full.n_components == 9  # ten examples span nine directions
-    assert np.allclose(full.reconstruct(full.project(v.points)), v.points, atol=1e-9)
+    assert full.n_components == 9  # ten visemes span nine directions (the blink image is not one of them)
+    speech = v.points[[v.index(label) for label in v.labels if label != "blink"]]
+    assert np.allclose(full.reconstruct(full.project(speech)), speech, atol=1e-9)
 
 
 @settings(max_examples=60, deadline=None)

@@ -74,7 +74,7 @@ def test_the_mouth_moves_closes_on_bilabials_and_rests_in_pauses(tmp_path):
     v = imagehead.load_visemes()
     u = imagehead.utterance_from_text("Bob bought a map. Maybe.")
     out = tmp_path / "b.mp4"
-    imagehead.synthesize(u, out)
+    imagehead.synthesize(u, out, still=True)  # the mouth alone: no blinks or head motion
     frames = decode(out)
     rows, cols = mouth_box(v)
     mouths = np.array([f[rows, cols].astype(float) for f in frames])
@@ -101,7 +101,7 @@ def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
     v = imagehead.load_visemes()
     face = (slice(250, 480), slice(120, 392))
     frames_dir = tmp_path / "frames"
-    imagehead.render_timings(timings, frames_dir, engine="interpolate")
+    imagehead.render_timings(timings, frames_dir, engine="interpolate", still=True)
     for frame, label in ((10, "open"), (22, "rounded"), (0, "rest")):
         rendered = read_image(frames_dir / f"frame_{frame:05d}.png")
         assert psnr(rendered[face] * 255, read_image(v.images[v.index(label)])[face] * 255) >= 40, label
@@ -109,7 +109,7 @@ def test_a_frame_at_a_viseme_centre_is_that_viseme(tmp_path):
     # alone caps RGB PSNR near 40 dB on this saturated drawing; the luma,
     # which carries the shape, is compared.
     video = tmp_path / "t.mp4"
-    imagehead.render_timings(timings, video, engine="interpolate")
+    imagehead.render_timings(timings, video, engine="interpolate", still=True)
     decoded = decode(video)
     luma = np.array([0.299, 0.587, 0.114])
     for frame, label in ((10, "open"), (22, "rounded")):
@@ -142,7 +142,7 @@ def test_other_sinks(tmp_path):
     imagehead.synthesize(u, track)
     data = json.loads(track.read_text())
     assert data["format"] == "imagehead-track" and len(data["frames"]) == summary.frames
-    assert len(data["frames"][0]["points"]) == len(data["landmarks"]) == 52
+    assert len(data["frames"][0]["points"]) == len(data["landmarks"]) == len(imagehead.load_visemes().names)
     assert data["frames"][1]["time"] == pytest.approx(0.04)
     csv = tmp_path / "t.csv"
     imagehead.synthesize(u, csv)

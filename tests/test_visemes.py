@@ -31,9 +31,12 @@ def sample_copy(tmp_path):
 
 def test_sample_face_loads_with_its_landmarks():
     v = load_visemes()
-    assert v.labels == VISEME_SETS["default"]
+    # The ten visemes, and the blink image (not a viseme: no phone maps to it).
+    assert v.labels == (*VISEME_SETS["default"], "blink")
     assert (v.width, v.height) == (512, 512) and len(v.names) >= 40
-    assert v.points.shape == (10, len(v.names), 2)
+    assert v.points.shape == (11, len(v.names), 2)
+    assert {"eyelid_l_upper", "eyelid_l_lower", "eyelid_r_upper", "eyelid_r_lower"} <= set(v.names)
+    assert "blink" not in set(v.phone_map.values())
     corners = [v.names.index(n) for n in ("corner_tl", "corner_tr", "corner_br", "corner_bl")]
     assert np.array_equal(v.points[0, corners], [[0, 0], [512, 0], [512, 512], [0, 512]])
     assert all(v.fixed[corners]) and v.fixed[v.names.index("temple_l")] and not v.fixed[v.names.index("chin")]
@@ -49,7 +52,11 @@ def test_only_mouth_jaw_and_cheeks_change_between_sample_images():
     for label in v.labels:
         changed = np.abs(v.image(label) - rest).max(axis=2) > 0
         ys, xs = np.nonzero(changed)
-        if label != "rest":
+        if label == "blink":
+            # The eyes and their lids alone: everything changed is between the brows and the cheekbones.
+            brows = v.geometry("rest")[[v.names.index("brow_l"), v.names.index("brow_r")], 1].max()
+            assert brows < ys.min() and ys.max() < cheekbones and len(ys) > 500
+        elif label != "rest":
             # Eyes, brows, nose and hair never change: every change is below the cheekbones.
             assert ys.min() > cheekbones - 5, label
             assert len(ys) > 1000, label
@@ -157,7 +164,7 @@ def bad_dominance(data):
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    (remove_second_point, r"visemes\[1\]\.points: 51 points, the landmarks list has 52 \(viseme 'bilabial'\)"),
+    (remove_second_point, r"visemes\[1\]\.points: 55 points, the landmarks list has 56 \(viseme 'bilabial'\)"),
     (move_point_outside, r"landmark 'lower_outer_r2' at \(600, 10\) is outside the 512x512 image"),
     (coincide, r"landmarks 'upper_outer_r1' and 'upper_inner_r' coincide"),
     (duplicate_label, "duplicate viseme label 'rest'"),

@@ -24,7 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from imagehead.visemes import save_visemes  # noqa: E402
-from imagehead.visemes.template import LANDMARKS  # noqa: E402
+from imagehead.visemes.template import EYELIDS, LANDMARKS, OPTIONAL_LANDMARKS  # noqa: E402
+
+# The template and the eyelids (the face blinks with them and with the blink image).
+DRAWN = (*LANDMARKS, *(entry for entry in OPTIONAL_LANDMARKS if entry[0] in EYELIDS))
 
 SIZE = 512
 SS = 3  # supersampling factor
@@ -68,6 +71,9 @@ POSES = {
                    teeth_low=5.5, tongue="front", corner=3, cheek=4),
     "open": dict(jaw=30, width=44, inner=36, up=7, low=32, thick_up=11, thick_low=13, teeth_up=5,
                  teeth_low=3, tongue="low", corner=-1, cheek=-1),
+    # Not a viseme: the rest pose with the eyes shut, for blinking.
+    "blink": dict(jaw=0, width=46, inner=41, up=0.75, low=0.75, thick_up=13, thick_low=15, teeth_up=0,
+                  teeth_low=0, tongue=None, corner=0, cheek=0, blink=True),
 }
 
 FIXED = {
@@ -306,6 +312,20 @@ def draw(pose):
         upper = spline(np.array([a, mid + [0, -12], b]), samples=16)
         lower = spline(np.array([b, mid + [0, 8], a]), samples=16)
         eye_mask = mask_of(np.vstack([upper, lower]))
+        # The lids' edges at the eye's middle (x of the mid point): the eyelid landmarks.
+        p[f"eyelid_{side}_upper"] = tuple(upper[np.argmin(np.abs(upper[:, 0] - mid[0]))])
+        p[f"eyelid_{side}_lower"] = tuple(lower[np.argmin(np.abs(lower[:, 0] - mid[0]))])
+        if pose.get("blink"):
+            # Shut: lid skin over the eye, the lashes along a line a little below the eye's middle.
+            shut = spline(np.array([a, mid + [0, 5], b]), samples=16)
+            paint(canvas, soften(eye_mask, 1.0), SKIN * 0.96)
+            paint(canvas, stroke_mask(shut, 3.0), hexrgb("#2a1a14"))
+            lid = spline(np.array([a + [0, -3], mid + [0, -9], b + [0, -3]]), samples=16)
+            paint(canvas, soften(stroke_mask(lid, 2), 1.5) * 0.30, SKIN_DARK)
+            line = shut[np.argmin(np.abs(shut[:, 0] - mid[0]))]
+            p[f"eyelid_{side}_upper"] = (line[0], line[1] - 0.5)
+            p[f"eyelid_{side}_lower"] = (line[0], line[1] + 0.5)
+            continue
         paint(canvas, eye_mask, hexrgb("#f4f1ec"))
         iris = blob(mid[0], mid[1] - 1, 9.5, 9.5)
         paint(canvas, np.clip((iris - 0.35) * 8, 0, 1) * eye_mask, hexrgb("#4a6d8c"))
@@ -419,12 +439,12 @@ def main(out_dir=ROOT / "sample_visemes"):
         # cv2 writes BGR; zlib level 9 and no metadata keep the bytes stable.
         cv2.imwrite(str(path), image[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])
         visemes.append({"label": label, "image": path.name,
-                        "points": [list(points[name]) for name, _, _ in LANDMARKS]})
+                        "points": [[round(float(v), 4) for v in points[name]] for name, _, _ in DRAWN]})
     manifest = {
         "schema": "imagehead.visemes", "version": 1, "image_size": [SIZE, SIZE], "map": "default",
         "rest": "rest",
         "about": "Illustrated sample face drawn by tools/make_sample_visemes.py; bring your own photographs.",
-        "landmarks": [{"name": n, "group": g, "fixed": f} for n, g, f in LANDMARKS],
+        "landmarks": [{"name": n, "group": g, "fixed": f} for n, g, f in DRAWN],
         "visemes": visemes,
     }
     save_visemes(manifest, out_dir)

@@ -41,7 +41,7 @@ from ..trajectory import TargetRules, default_dominance, make_targets
 from ..trajectory.fit import fit_dominance
 from ..visemes import load_visemes
 from ..visemes.maps import MAPS, VISEME_SETS
-from ..visemes.template import LANDMARKS
+from ..visemes.template import EYELIDS, LANDMARKS, OPTIONAL_LANDMARKS
 from ..visemes.vset import save_visemes
 from .detector import separate_lips
 from .record import write_capture
@@ -336,7 +336,7 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
                                      f"nearest class: {listed}"), stacklevel=2)
     blink = _blink(takes)
     if blink is not None:
-        chosen["eyes_closed"] = blink
+        chosen["blink"] = blink
     say("registering and cropping the chosen frames")
     frames = {}
     for t, (video, capture, _) in enumerate(takes):
@@ -359,7 +359,9 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
     size = (right - left, bottom - top)
     anchors = _anchors(*size)
     eyes = np.array([name.startswith(("eye_", "eyelid_")) for name in names])
-    template = [(name, group, fixed) for name, group, fixed in LANDMARKS if name in anchors or name in names]
+    template = [(name, group, fixed) for name, group, fixed in (*LANDMARKS, *OPTIONAL_LANDMARKS)
+                if name in anchors or name in names]
+    lids = np.array([name in EYELIDS for name in names])
     # The upper face is fixed in a set: it takes its median over the chosen
     # frames, so what is left of the tracking's jitter there goes.
     fixed = np.array([name in {n for n, _, f in LANDMARKS if f} for name in names])
@@ -367,7 +369,10 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
     # Only the mouth, jaw and cheeks come from each chosen frame; the rest of
     # the picture (eyes, brows, hair, background) from the rest frame, so a
     # blink or a raised brow in one frame does not flicker into the video.
-    base = frames[tuple(chosen["rest"] if "rest" in chosen else chosen[filled["rest"]])].astype(np.float32)
+    rest_frame = tuple(chosen["rest"] if "rest" in chosen else chosen[filled["rest"]])
+    base = frames[rest_frame].astype(np.float32)
+    # Every image shows the rest frame's eyes, so its eyelids are the rest frame's too.
+    rest_lids = takes[rest_frame[0]][1].points[rest_frame[1]]
     visemes = []
     with temporary_directory(output.parent if output.parent.exists() else None) as staging:
         for label in VISEME_SETS["default"]:
@@ -379,6 +384,7 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
             cv2.imwrite(str(staging / f"{label}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
                         [cv2.IMWRITE_PNG_COMPRESSION, 6])
             tracked = np.where(fixed[:, None], still, takes[t][1].points[k])
+            tracked = np.where(lids[:, None], rest_lids, tracked)
             tracked = separate_lips(tracked - [left, top], names)
             points = [anchors[name] if name in anchors else tracked[names.index(name)] for name, _, _ in template]
             visemes.append({"label": label, "image": f"{label}.png",
@@ -389,10 +395,14 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
             mask = _region_mask(takes[blink[0]][1].points[blink[1]], eyes, base.shape[:2], EYE_GROWTH)
             lids = _match_colours(frames[blink].astype(np.float32), base, mask)
             image = np.clip(np.rint(mask * lids + (1.0 - mask) * base), 0, 255).astype(np.uint8)[top:bottom, left:right]
-            cv2.imwrite(str(staging / "eyes_closed.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+            cv2.imwrite(str(staging / "blink.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
                         [cv2.IMWRITE_PNG_COMPRESSION, 6])
-            rest_points = next(entry["points"] for entry in visemes if entry["label"] == "rest")
-            visemes.append({"label": "eyes_closed", "image": "eyes_closed.png", "points": rest_points})
+            points = [list(p) for p in next(entry["points"] for entry in visemes if entry["label"] == "rest")]
+            shut = takes[blink[0]][1].points[blink[1]] - [left, top]
+            for j, (name, _, _) in enumerate(template):
+                if name in EYELIDS:
+                    points[j] = [float(x) for x in shut[names.index(name)]]
+            visemes.append({"label": "blink", "image": "blink.png", "points": points})
         manifest = {"schema": "imagehead.visemes", "version": 1, "image_size": list(size), "map": "default",
                     "rest": "rest", "about": f"captured from {', '.join(v.name for v in videos)} by imagehead capture",
                     "landmarks": [{"name": n, "group": g, "fixed": bool(f)} for n, g, f in template],

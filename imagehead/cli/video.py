@@ -34,6 +34,12 @@ def output_options(command):
         click.option("--mesh", metavar="FILE.glb",
                      help="3D mode: a GLB head with one morph target per viseme ('sample': the bundled head)."),
         fps_option(25.0),
+        click.option("--still", is_flag=True, help="No blinks, head motion or brow raises: the face as drawn, "
+                     "but for the mouth."),
+        click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+                     help="Seed of the blinks and the head's drift (the same seed, the same frames)."),
+        click.option("--head-motion", type=click.FloatRange(0.0, 1.0), default=1.0, show_default=True,
+                     help="How much the head moves with the speech, 0 (still) to 1."),
     ]):
         command = option(command)
     return engine_options(command)
@@ -81,17 +87,25 @@ def say_command(text, **kwargs):
 
 @click.command("sync")
 @click.argument("audio", type=click.Path(dir_okay=False))
-@click.option("--text", required=True, help="Transcript of AUDIO.")
+@click.option("--text", help="Transcript of AUDIO (default: the words are recognised, US English only, less "
+              "accurately).")
 @force_option
 @output_options
 @reports_errors
 def sync_command(audio, text, **kwargs):
     """Align recorded speech AUDIO to --text and render the talking face with it.
 
+    Without --text the words are recognised first (pocketsphinx's bundled
+    US English model), then aligned as a transcript would be; where the
+    recogniser is unsure, the phones heard there are used instead. A note
+    tells what was recognised. The transcript is the accurate path, and
+    the one for other languages.
+
     \b
     Examples:
       imagehead sync take1.wav --text "hello world" -o take1.mp4
       imagehead sync take1.wav --text "hello world" -o take1.json
+      imagehead sync take1.wav -o take1.mp4
     """
     _run(sync, audio, text, kwargs.pop("output"), **kwargs)
 

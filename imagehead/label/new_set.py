@@ -49,7 +49,8 @@ def place_template(width, height, face=None):
     corners and edges.
     """
     sample = load_visemes(sample_visemes_path())
-    points = sample.geometry(sample.rest).copy()
+    # The template's points only: the sample also has its eyelids, which a new set does not (yet) label.
+    points = sample.geometry(sample.rest)[[sample.names.index(name) for name, _, _ in LANDMARKS]].copy()
     if face is None:  # the sample's whole image onto this one: the face where the sample has it
         reference, target = (0, 0, sample.width, sample.height), (0, 0, width, height)
     else:

@@ -1,4 +1,4 @@
-"""glTF binary (GLB) with morph targets and a morph-weight animation.
+"""glTF binary (GLB) with morph targets, a morph-weight animation and the head's rotation.
 
 trimesh reads and writes glTF geometry but drops morph targets and their
 animation, which are the point here. Writing builds the glTF structures with
@@ -50,10 +50,15 @@ _FLOAT, _UINT32 = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
-def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names=None, animation=None, weights=None):
-    """Write a triangle mesh with morph targets (and optionally their weights over time) as GLB.
+def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names=None, animation=None, weights=None,
+              head_motion=None):
+    """Write a triangle mesh with morph targets (and optionally their weights and its rotation over time) as GLB.
 
-    The result reads back with :func:`read_glb`.
+    The result reads back with :func:`read_glb`. The mesh is node 0,
+    ``head``; with `head_motion` it hangs under node 1, ``neck``, which sits
+    at the pivot and turns (glTF turns a node about its origin, so the
+    ``head`` node is moved back by the pivot: at rest the two cancel and the
+    mesh is where its vertices say).
 
     Parameters
     ----------
@@ -71,12 +76,18 @@ def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names
         A LINEAR animation of the morph weights.
     weights : (k,) array_like, optional
         The mesh's default morph weights (zeros).
+    head_motion : (pivot (3,), rotations (f, 4)), optional
+        The head's rotation about `pivot` at each of `animation`'s times,
+        as unit quaternions ``[x, y, z, w]``; animated LINEAR (spherical
+        interpolation) like the weights, on the ``neck`` node.
 
     Raises
     ------
     InputError
         For arrays of the wrong shape, NaN or infinite values, faces that
-        index no vertex, or names that do not match the targets one to one.
+        index no vertex, names that do not match the targets one to one, or
+        `head_motion` without `animation` or with a rotation per key that is
+        not one unit quaternion.
     """
     import pygltflib as g
 
@@ -109,23 +120,58 @@ def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names
     if len(targets):
         mesh.weights = [float(w) for w in (np.zeros(len(targets)) if weights is None else weights)]
         mesh.extras = {"targetNames": list(target_names or [f"target{i}" for i in range(len(targets))])}
-    gltf = g.GLTF2(scene=0, scenes=[g.Scene(nodes=[0])], nodes=[g.Node(mesh=0, name="head")], meshes=[mesh],
+    pivot, rotations = _checked_motion(head_motion, animation)
+    nodes = [g.Node(mesh=0, name="head")]
+    if pivot is not None:
+        # Node 0 stays the mesh (the weights' channel names it); the neck above it turns about the pivot.
+        nodes[0].translation = [0.0 - float(c) for c in pivot]  # 0.0 - c: no "-0.0" in the JSON
+        nodes.append(g.Node(name="neck", translation=[float(c) for c in pivot], children=[0]))
+    gltf = g.GLTF2(scene=0, scenes=[g.Scene(nodes=[len(nodes) - 1])], nodes=nodes, meshes=[mesh],
                    asset=g.Asset(version="2.0", generator="imagehead"))
     if animation is not None:
         times, values = (np.asarray(a, dtype=np.float32) for a in animation)
         if values.shape != (len(times), len(targets)):
             raise InputError(f"animation weights have shape {values.shape}, expected ({len(times)}, {len(targets)})")
+        if rotations is not None and len(rotations) != len(times):
+            raise InputError(f"head_motion has {len(rotations)} rotations for {len(times)} animation times; "
+                             "give one per time")
         time_accessor = add(times, _FLOAT, "SCALAR", bounds=True)
         weight_accessor = add(values.reshape(-1), _FLOAT, "SCALAR")
-        gltf.animations = [g.Animation(name="speech", samplers=[
-            g.AnimationSampler(input=time_accessor, output=weight_accessor, interpolation="LINEAR")],
-            channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))])]
+        samplers = [g.AnimationSampler(input=time_accessor, output=weight_accessor, interpolation="LINEAR")]
+        channels = [g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))]
+        if rotations is not None:
+            # The same keys as the weights, so the head and the mouth move on the same frames.
+            samplers.append(g.AnimationSampler(input=time_accessor, output=add(rotations, _FLOAT, "VEC4"),
+                                               interpolation="LINEAR"))
+            channels.append(g.AnimationChannel(sampler=1, target=g.AnimationChannelTarget(node=1, path="rotation")))
+        gltf.animations = [g.Animation(name="speech", samplers=samplers, channels=channels)]
     blob = b"".join(chunks)
     gltf.buffers = [g.Buffer(byteLength=len(blob))]
     gltf.bufferViews, gltf.accessors = views, accessors
     gltf.set_binary_blob(blob)
     with atomic_path(path) as tmp:
         gltf.save_binary(str(tmp))
+
+
+def _checked_motion(head_motion, animation):
+    """Check write_glb's `head_motion`; return the pivot (3,) float64 and the rotations (f, 4) float32, or Nones."""
+    if head_motion is None:
+        return None, None
+    if animation is None:
+        raise InputError("head_motion needs animation: the rotations are keyed at the animation's times")
+    pivot, rotations = (np.asarray(a, dtype=np.float64) for a in head_motion)
+    if pivot.shape != (3,) or rotations.ndim != 2 or rotations.shape[1] != 4:
+        raise InputError(f"head_motion has a pivot of shape {pivot.shape} and rotations of shape {rotations.shape}, "
+                         "expected (3,) and (f, 4)")
+    if not (np.isfinite(pivot).all() and np.isfinite(rotations).all()):
+        raise InputError("head_motion holds NaN or infinite values")
+    norms = np.linalg.norm(rotations, axis=1)
+    if np.abs(norms - 1).max(initial=0.0) > 1e-6:
+        raise InputError(f"head_motion rotation {int(np.argmax(np.abs(norms - 1)))} has length "
+                         f"{norms[np.argmax(np.abs(norms - 1))]:.6g}; rotations are unit quaternions [x, y, z, w]")
+    # Renormalised after rounding to float32: viewers and the glTF validator expect unit length.
+    rotations = rotations.astype(np.float32)
+    return pivot, (rotations / np.linalg.norm(rotations, axis=1, keepdims=True)).astype(np.float32)
 
 
 def _checked_mesh(vertices, faces, colours, targets, target_names):

@@ -7,6 +7,7 @@ import numpy as np
 
 from .._io import atomic_path
 from ..render.sinks import FrameSequenceSink, SinkType, register_sink
+from ._pose import head_pivot, pose_quaternions
 from .gltf import write_glb
 
 __all__ = ["GlbSink", "MeshSequenceSink", "MESH_SUFFIXES"]
@@ -17,8 +18,12 @@ MESH_SUFFIXES = (".obj", ".ply")
 class GlbSink:
     """The mesh with one morph target per shape component and an animation of their weights (the track).
 
-    The audio, when there is some, is written beside as ``.wav`` (glTF has
-    no audio); both files appear together or not at all.
+    A lively track whose head moves (:attr:`Track.life <imagehead.Track>`)
+    also animates the head's rotation about the top of its neck, key for
+    key with the weights, by the same rotations about the same pivot that
+    the rendered frames turn it by (:mod:`imagehead.mesh._pose`). The audio, when
+    there is some, is written beside as ``.wav`` (glTF has no audio); both
+    files appear together or not at all.
     """
 
     def __init__(self, path, job):
@@ -40,9 +45,13 @@ class GlbSink:
 
             wav = self._stack.enter_context(atomic_path(_wav(self.path)))
             write_audio(wav, utterance.audio, utterance.sr)
+        life = getattr(track, "life", None)
+        # A head that never moves writes no rotation at all: the file is the still face's, byte for byte.
+        motion = None if life is None or not life.head.any() else (head_pivot(face.vertices),
+                                                                  pose_quaternions(life.head))
         write_glb(glb, base, face.faces, colours=face.colours, targets=components,
                   target_names=[f"pc{j + 1}" for j in range(model.n_components)],
-                  animation=(track.times, track.params))
+                  animation=(track.times, track.params), head_motion=motion)
 
     def __exit__(self, kind, value, traceback):
         return self._stack.__exit__(kind, value, traceback)

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..visemes.template import NON_SPEECH
 from ..warp import DEFAULT_STEP, FastField, RBFWarp, Window, jacobian_min
 from .layers import MOVING_GROUPS, LipMesh, MouthInterior, close_lips, lip_pairs, polygon_mask, region_weights
 
@@ -38,6 +39,8 @@ __all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size", "MAX_S
 _INVISIBLE = 0.5 / 255
 HOLD_PX = 1e-3
 """Output pixels: a frame whose landmarks moved less than this from the last (same images) is the last again."""
+BROW_RAISE = 0.035
+"""A full brow raise, as a share of the distance between the outer eye corners (about 3 mm on a face)."""
 LIP_BLEND_PX = 3.0
 """Pixels inside the outer lip contour over which the smooth warp hands over to the lip mesh."""
 MAX_SIZE = 8192
@@ -74,6 +77,23 @@ def _distinct(centres, values, tolerance=0.25):
             values[:, i] = (values[:, i] + values[:, j]) / 2
             keep[j] = False
     return centres[keep], values[:, keep]
+
+
+def _moved(layer, weights, origin, transform, width, height):
+    """Move a layer (pixels and weights from `origin`) by a 2x3 similarity; return them over their new box."""
+    x0, y0 = origin
+    h, w = weights.shape
+    corners = np.array([[x0, y0], [x0 + w, y0], [x0, y0 + h], [x0 + w, y0 + h]], dtype=np.float64)
+    moved = corners @ transform[:, :2].T + transform[:, 2]
+    nx0, ny0 = np.maximum(np.floor(moved.min(axis=0)).astype(int) - 1, 0)
+    nx1, ny1 = np.minimum(np.ceil(moved.max(axis=0)).astype(int) + 2, [width, height])
+    # From layer coordinates into the new box's: shift, transform, shift back.
+    local = transform.copy()
+    local[:, 2] = transform[:, :2] @ [x0, y0] + transform[:, 2] - [nx0, ny0]
+    size = (int(nx1 - nx0), int(ny1 - ny0))
+    pixels = cv2.warpAffine(layer, local, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    moved_weights = cv2.warpAffine(weights, local, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
+    return pixels, moved_weights, (int(nx0), int(ny0), int(nx1), int(ny1))
 
 
 def _clip_box(lo, hi, origin, size):
@@ -157,10 +177,13 @@ class FrameRenderer:
         self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
         self.feather = 4 * step
         lips = np.array([g in ("outer_lip", "inner_lip") for g in visemes.groups])
-        self._moving = ~visemes.fixed
+        # The eyelids move only in a blink, which is drawn on the base (see liveliness): not the speech warps'.
+        self._moving = ~visemes.fixed & (np.array(visemes.groups) != "eyelid")
         self._lips = lips if lips.any() else self._moving
         self.labels = visemes.labels
-        self.landmark_names, self.viseme_labels = visemes.names, visemes.labels
+        # Track files and cues weigh the visemes; a blink image is not one.
+        self.landmark_names = visemes.names
+        self.viseme_labels = tuple(label for label in visemes.labels if label not in NON_SPEECH)
         self.model = model
         # Landmarks are in pixel-edge coordinates (0 = the left edge of the
         # first pixel); cv2.remap addresses pixel centres.
@@ -185,6 +208,7 @@ class FrameRenderer:
         width = float(np.ptp(rest[:, 0]))
         self.margin, self.region_feather = 0.03 * width + 2.0, 0.04 * width + 2.0
         self.mesh = LipMesh.for_set(visemes.names, list(self.geometries.values()))
+        self._init_life(visemes, groups)
         self.interior = None
         # The teeth only place the interior layer: they are not skin, and do not pull the warp.
         self._centres = groups != "teeth"
@@ -394,10 +418,163 @@ class FrameRenderer:
             face = mix[0][1] * crops[0] + mix[1][1] * crops[1]
         if self.interior is not None:
             self.interior.draw(face, geometry, mix, origin=(x0, y0))
-        out = self.image(self.base).copy()
+        life = getattr(track, "life", None)
+        if life is not None and not life.still_at(index):
+            out, head = self.living_base(life, index)
+            # The face layer moves with the head, rigidly.
+            face, weights, (x0, y0, x1, y1) = _moved(face, weights, (x0, y0), head, self.width, self.height)
+        else:
+            out = self.image(self.base).copy()
         # The face layer over the base: cv2.blendLinear weighs per pixel, in C.
         out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
         return out
+
+    # --- liveliness: the base image moved by the head, its lids and brows --------------------------------------
+
+    def _init_life(self, visemes, groups):
+        names = list(visemes.names)
+        index = {name: k for k, name in enumerate(names)}
+        self._anchors = groups == "anchor"
+        self._brows = np.flatnonzero(groups == "brow")
+        self._lids = [(index[f"eyelid_{side}_upper"], index[f"eyelid_{side}_lower"]) for side in "lr"
+                      if f"eyelid_{side}_upper" in index and f"eyelid_{side}_lower" in index]
+        self.blink = "blink" if "blink" in visemes.labels and self._lids else None
+        # The labelled blink geometry: the shape model, made of speech, rounds its lids open.
+        self._blink_geometry = self.to_pixels(visemes.geometry("blink")) if self.blink else None
+        if self._blink_geometry is not None:
+            # Shut lids as a tracker sees them may cross (the lower point above the upper):
+            # they are one line then, where the two meet.
+            rest_geometry = self.geometries[self.base]
+            for upper, lower in self._lids:
+                down = rest_geometry[lower] - rest_geometry[upper]
+                shut = self._blink_geometry
+                if (shut[lower] - shut[upper]) @ down / max(np.hypot(*down), 1e-9) < 0.5:
+                    shut[upper] = shut[lower] = (shut[upper] + shut[lower]) / 2
+        rest = self.geometries[self.base]
+        head = rest[~self._anchors]
+        corners = [index[n] for n in ("eye_l_outer", "eye_r_outer") if n in index]
+        self._eye_span = float(np.ptp(rest[corners, 0])) if len(corners) == 2 else 0.35 * self.width
+        # Roll turns about the neck's top, between the jaw's angles (else the head's middle); a nod or a turn
+        # moves the face by the depth from the neck's axis to it, about 0.6 of the face's height.
+        angles = [index[n] for n in ("jaw_l_angle", "jaw_r_angle") if n in index]
+        self._pivot = rest[angles].mean(axis=0) if len(angles) == 2 else head.mean(axis=0)
+        self._depth = 0.6 * float(np.ptp(head[:, 1])) if len(head) else 0.0
+        # The head's warp is full inside a box two border widths in from the picture's edge, fades over
+        # one, and is exactly nothing over the last: the border never moves.
+        border = 0.04 * min(self.width, self.height)
+        self._border = Window((2 * border, 2 * border, self.width - 2 * border, self.height - 2 * border), border,
+                              self.width, self.height)
+
+    @property
+    def blinks(self):
+        """Whether this set can blink: eyelid landmarks (with a ``blink`` image or without)."""
+        return bool(self._lids)
+
+    no_blinks = ("the face has no eyelids to blink with (a viseme set needs the eyelid landmarks eyelid_l_upper, "
+                 "eyelid_l_lower, eyelid_r_upper and eyelid_r_lower)")
+    """What to tell the user when :attr:`blinks` is False."""
+
+    def head_transform(self, pose):
+        """Return the 2x3 similarity a head pose (roll, pitch, yaw in degrees) moves the picture's head by."""
+        roll, pitch, yaw = np.radians(pose)
+        c, s = np.cos(roll), np.sin(roll)
+        rotation = np.array([[c, -s], [s, c]])
+        shift = self._pivot - rotation @ self._pivot + self._depth * np.array([np.sin(yaw), np.sin(pitch)])
+        return np.hstack([rotation, shift[:, None]])
+
+    def living_base(self, life, index):
+        """Return the base image of frame `index` of a lively track, and the head's transform (2x3).
+
+        The rest image with its eyes shut as far as the frame's blink has
+        them (:meth:`shut_eyes`), then warped so that its brows rise and every
+        landmark but the anchors moves with the head; the warp fades out
+        before the picture's edge, which never moves.
+        """
+        image, still = self.image(self.base), self.geometries[self.base]
+        closure = 1.0 - float(life.eyes[index]) if self._lids else 0.0
+        if closure > 0:
+            image, still = self.shut_eyes(image, closure)
+        head = self.head_transform(life.head[index])
+        target = still.copy()
+        if len(self._brows):
+            target[self._brows, 1] -= float(life.brows[index]) * BROW_RAISE * self._eye_span
+        moving = ~self._anchors
+        target[moving] = target[moving] @ head[:, :2].T + head[:, 2]
+        if np.abs(target - still).max() < HOLD_PX:
+            return image.copy(), head
+        centres, values = _distinct(target, still[None])
+        warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
+        fast = FastField(warp, self.width, self.height, step=self.step, window=self._border, exact_at=centres)
+        field, (x0, y0) = fast.active_maps()
+        out = image.copy()
+        height, width = field.shape[:2]
+        out[y0:y0 + height, x0:x0 + width] = cv2.remap(image, field, None, cv2.INTER_LINEAR,
+                                                       borderMode=cv2.BORDER_REPLICATE)
+        return out, head
+
+    def shut_eyes(self, image, closure):
+        """Return `image` (the rest image) with its eyes `closure` of the way shut, and its geometry so.
+
+        Each eye is morphed on its own, inside a box around it that stops
+        short of the brow: the rest image's eye and the blink image's are
+        both warped so their lids sit `closure` of the way from open to
+        shut, and blended by `closure` (eq. 6.2 for the lids). A set without
+        a blink image brings the upper lid down to the lower one by the warp
+        alone. The warps fade to nothing at the box's edge.
+        """
+        out = image.copy()
+        still = self.geometries[self.base].copy()
+        for upper, lower in self._lids:
+            corners = self._eye_corner_indices(still, upper)
+            if self._blink_geometry is not None:
+                shut_upper, shut_lower = self._blink_geometry[upper], self._blink_geometry[lower]
+            else:
+                gap = still[lower] - still[upper]
+                shut_upper, shut_lower = still[lower] - gap / max(np.hypot(*gap), 1.0), still[lower]
+            upper_at = still[upper] + closure * (shut_upper - still[upper])
+            lower_at = still[lower] + closure * (shut_lower - still[lower])
+            eye = np.vstack([still[corners], still[[upper, lower]], upper_at, lower_at, shut_upper, shut_lower])
+            span = float(np.ptp(eye[:, 0]))
+            above = span * 0.3
+            if len(self._brows):
+                brow = min(self._brows, key=lambda k: abs(still[k, 0] - still[upper, 0]))
+                above = min(above, 0.6 * max(still[upper, 1] - still[brow, 1], 1.0))
+            x0, x1 = int(np.floor(eye[:, 0].min() - 0.3 * span)), int(np.ceil(eye[:, 0].max() + 0.3 * span)) + 1
+            y0, y1 = int(np.floor(eye[:, 1].min() - above)), int(np.ceil(eye[:, 1].max() + 0.3 * span)) + 1
+            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, self.width), min(y1, self.height)
+            if x1 - x0 < 4 or y1 - y0 < 4:
+                continue
+            target = np.vstack([still[corners], upper_at, lower_at])
+            sources = [np.vstack([still[corners], still[[upper, lower]]])]
+            labels = [self.base]
+            if self._blink_geometry is not None:
+                sources.append(np.vstack([self._blink_geometry[corners], [shut_upper, shut_lower]]))
+                labels.append(self.blink)
+            # The box's own frame holds still: corners and edge middles.
+            frame = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1], [(x0 + x1) / 2, y0], [(x0 + x1) / 2, y1],
+                              [x0, (y0 + y1) / 2], [x1, (y0 + y1) / 2]], dtype=np.float64)
+            centres, values = _distinct(np.vstack([target, frame]),
+                                        np.stack([np.vstack([src, frame]) for src in sources]))
+            warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
+            ys, xs = np.mgrid[y0:y1, x0:x1]
+            points = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
+            fade = Window((x0 + 2, y0 + 2, x1 - 3, y1 - 3), 2.0, self.width, self.height)(points)[:, None]
+            mapped = warp(points)
+            warped = []
+            for k, label in enumerate(labels):
+                field = (points + (mapped[:, 2 * k:2 * k + 2] - points) * fade).astype(np.float32)
+                warped.append(cv2.remap(self.image(label), field.reshape(y1 - y0, x1 - x0, 2), None,
+                                        cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+            out[y0:y1, x0:x1] = warped[0] if len(warped) == 1 else cv2.addWeighted(warped[0], 1.0 - closure,
+                                                                                   warped[1], closure, 0.0)
+            still[upper], still[lower] = upper_at, lower_at
+        return out, still
+
+    def _eye_corner_indices(self, geometry, upper):
+        """Return the two eye-corner landmarks nearest the upper lid `upper`: its eye's corners."""
+        corners = [k for k, name in enumerate(self.landmark_names) if name.startswith("eye_")
+                   and name.endswith(("_inner", "_outer"))]
+        return sorted(corners, key=lambda k: np.hypot(*(geometry[k] - geometry[upper])))[:2]
 
     def region(self, geometry):
         """Return the face layer's mask for a frame of `geometry`: ``(weights, (x0, y0, x1, y1))``.
@@ -432,9 +609,18 @@ class FrameRenderer:
                 mix = self.frame_mix(track, index)
                 if before is not None and [label for label, _ in mix] == [label for label, _ in before]:
                     close = all(abs(a - b) < _INVISIBLE for (_, a), (_, b) in zip(mix, before, strict=True))
-                    held[index] = close and np.abs(geometry[offset] - last).max() < HOLD_PX
+                    held[index] = close and np.abs(geometry[offset] - last).max() < HOLD_PX and self._same_life(
+                        track.life, index)
                 before, last = mix, geometry[offset]
         return held
+
+    @staticmethod
+    def _same_life(life, index):
+        """Whether frame `index` blinks, turns and raises its brows exactly as the frame before."""
+        if life is None:
+            return True
+        return bool(life.eyes[index] == life.eyes[index - 1] and life.brows[index] == life.brows[index - 1]
+                    and np.array_equal(life.head[index], life.head[index - 1]))
 
     def frames(self, track, *, workers=1, ahead=None):
         """Yield every frame of `track` in order; warn once at the end if any folded.

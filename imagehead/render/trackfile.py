@@ -18,7 +18,10 @@ from .sinks import SinkType, register_sink
 __all__ = ["write_track", "read_trajectory", "TrackSink", "TRACK_SUFFIXES", "DECIMALS"]
 
 TRACK_SUFFIXES = (".json", ".csv")
-DECIMALS = {"time": 9, "params": 6, "weights": 6, "points": 4}
+DECIMALS = {"time": 9, "params": 6, "weights": 6, "points": 4, "life": 4}
+LIFE_COLUMNS = ("head_roll", "head_pitch", "head_yaw", "eyes", "brows")
+"""Per frame with liveliness (:mod:`imagehead.liveliness`): head roll, pitch (nod, down positive) and yaw in
+degrees, eye openness (1 open, 0 shut) and brow raise (0 to 1)."""
 """Decimals each kind of number is written with: frame times exact to the nanosecond, landmarks to 1e-4 px."""
 
 
@@ -50,29 +53,39 @@ class TrackSink:
     def write(self, track):
         """Write the whole track, block by block."""
         k = track.params.shape[1]
+        life = getattr(track, "life", None)
         if self.json:
             head = {"format": "imagehead-track", "version": 1, "fps": track.fps, "engine": track.engine,
                     "n_components": k, "visemes": self.labels, "landmarks": self.names}
+            if life is not None:
+                head["blinks"] = [[round(a, 4), round(b, 4)] for a, b in life.blinks]
             self._file.write(json.dumps(head, separators=(",", ":"))[:-1] + ',"frames":[')
         else:
             self._csv = csv.writer(self._file, lineterminator="\n")
             self._csv.writerow(["frame", "time", *[f"b{j + 1}" for j in range(k)],
                                 *[f"w_{label}" for label in self.labels],
-                                *[f"{name}_{axis}" for name in self.names for axis in "xy"]])
+                                *[f"{name}_{axis}" for name in self.names for axis in "xy"]]
+                               + (list(LIFE_COLUMNS) if life is not None else []))
         for frames in track.blocks():
             times = _clean(track.times[frames], DECIMALS["time"])
             params = _clean(track.params[frames], DECIMALS["params"])
             weights = _clean(track.viseme_weights(self.labels, frames), DECIMALS["weights"])
             points = _clean(track.geometry(frames), DECIMALS["points"])
+            alive = None if life is None else _clean(np.column_stack(
+                [life.head[frames], life.eyes[frames], life.brows[frames]]), DECIMALS["life"])
             for offset, t in enumerate(times):
                 i = frames.start + offset
                 if self.json:
                     row = {"frame": i, "time": t, "params": params[offset], "weights": weights[offset],
                            "points": points[offset]}
+                    if alive is not None:
+                        roll, pitch, yaw, eyes, brows = alive[offset]
+                        row.update(head=[roll, pitch, yaw], eyes=eyes, brows=brows)
                     self._file.write(("," if i else "") + json.dumps(row, separators=(",", ":")))
                 else:
                     self._csv.writerow([i, t, *params[offset], *weights[offset],
-                                        *[v for point in points[offset] for v in point]])
+                                        *[v for point in points[offset] for v in point],
+                                        *(alive[offset] if alive is not None else [])])
         if self.json:
             self._file.write("]}\n")
 

@@ -211,6 +211,56 @@ def concatenate(times, target, bounds, corpus, fallback):
     return params, units, captured
 
 
+BILABIALS = ("p", "b", "m")
+CLOSURE_SLACK = 0.05
+"""A captured bilabial whose lips stay this share of the widest opening more apart than the dominance
+trajectory's closure (which meets them) is restored."""
+
+
+def close_bilabials(times, params, fallback, target, bounds, model, visemes):
+    """Make every bilabial close: where the fragments' lips stay apart in a /p b m/, bring in the closure.
+
+    A fragment moved onto other phone durations can put its speaker's
+    closure outside the target's (short) bilabial; the lips must meet there
+    all the same (they are what a viewer reads a /p/ by). Around such a
+    phone's middle the trajectory is blended towards the dominance engine's
+    (which closes), by a Gaussian as wide as the phone, all the way at its
+    middle. A fragment that closes is left exactly as captured.
+
+    Returns
+    -------
+    params : ndarray
+    restored : int
+        How many bilabials were restored.
+    """
+    names = list(visemes.names)
+    if "upper_inner_mid" not in names or "lower_inner_mid" not in names or not len(times):
+        return params, 0
+    upper, lower = names.index("upper_inner_mid"), names.index("lower_inner_mid")
+
+    def gap(rows):
+        geometry = model.reconstruct(rows)
+        return geometry[:, lower, 1] - geometry[:, upper, 1]
+
+    widest = float(np.ptp(gap(model.project(visemes.points))))
+    step = float(np.median(np.diff(times))) if len(times) > 1 else 0.04
+    out, restored = params.copy(), 0
+    for i, phone in enumerate(target):
+        if phone not in BILABIALS:
+            continue
+        start, end = bounds[i], bounds[i + 1]
+        near = np.flatnonzero((times >= start - step / 2) & (times <= end + step / 2))
+        if not len(near):
+            near = np.array([int(np.argmin(np.abs(times - 0.5 * (start + end))))])
+        if gap(out[near]).min() <= gap(fallback[near]).min() + CLOSURE_SLACK * widest:
+            continue
+        width = max(0.5 * (end - start), step)
+        weight = np.exp(-0.5 * ((times - 0.5 * (start + end)) / width) ** 2)[:, None]
+        out = out + weight * (fallback - out)
+        restored += 1
+    return out, restored
+
+
 class ConcatenateEngine(Engine):
     """Trajectories made of captured motion fragments (thesis 5.4): see the module docstring."""
 
@@ -239,12 +289,13 @@ class ConcatenateEngine(Engine):
         bounds = np.asarray(utterance.bounds, dtype=np.float64)
         fallback = dominance_blend(times, targets)
         params, units, captured = concatenate(times, target, bounds, motion, fallback)
+        params, closed = close_bilabials(times, params, fallback, target, bounds, model, visemes)
         lacking = sorted({target[i] for i, _, source in units if source is None})
         info = {"captured": float(captured.mean()) if len(captured) else 0.0,
                 "units": [{"phones": " ".join(target[i:j + 1]),
                            "from": None if source is None else motion.entries[source[0]].name}
                           for i, j, source in units],
-                "fallback_phones": lacking, "corpus": str(motion.root)}
+                "fallback_phones": lacking, "corpus": str(motion.root), "closures_restored": closed}
         return EngineResult(params, info)
 
 

@@ -34,6 +34,9 @@ class Track:
         The registered name of the engine that made it.
     info : dict
         What the engine reported (constrained: ``relaxed``).
+    life : Life, optional
+        Blinks, head motion and brows per frame (:mod:`imagehead.liveliness`);
+        None: a still face.
     """
 
     times: np.ndarray
@@ -43,6 +46,7 @@ class Track:
     fps: float
     engine: str
     info: dict = field(default_factory=dict)
+    life: object = None
 
     @property
     def relaxed(self):
@@ -63,7 +67,9 @@ class Track:
             notes.append(f"{100 * self.info['captured']:.0f}% of the frames from captured motion, in "
                          f"{sum(u['from'] is not None for u in units)} fragment(s) of {self.info['corpus']}"
                          + (f"; the corpus lacks {', '.join(lacking)}: the dominance engine fills them" if lacking
-                            else ""))
+                            else "")
+                         + (f"; {self.info['closures_restored']} bilabial closure(s) restored"
+                            if self.info.get("closures_restored") else ""))
         return tuple(notes)
 
     def geometry(self, frames=None):

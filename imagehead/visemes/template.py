@@ -11,15 +11,22 @@ manifest: ``upper_teeth`` and ``lower_teeth`` (group ``"teeth"``, not fixed),
 the cutting edges of the upper and lower incisors at the middle of the mouth.
 Where a set has them, the mouth interior can place the teeth by them (the
 upper teeth move with the skull, the lower with the jaw); a set without them
-works as before. See :data:`OPTIONAL_LANDMARKS`.
+works as before. And the eyelids: ``eyelid_l_upper``, ``eyelid_l_lower``,
+``eyelid_r_upper``, ``eyelid_r_lower`` (group ``"eyelid"``, not fixed), the
+middle of each lid's edge; with them the face blinks (see
+:mod:`imagehead.liveliness`). See :data:`OPTIONAL_LANDMARKS`.
+
+Non-speech images (:data:`NON_SPEECH`) may join a set's visemes: ``blink``,
+the rest image with the eyes shut. No phone maps to them and the shape model
+leaves them out; the renderer draws blinks from them.
 
 Left and right are the image's (the viewer's), not the subject's.
 """
 
-__all__ = ["LANDMARKS", "OPTIONAL_LANDMARKS", "GROUPS", "CONTOURS", "landmark_names"]
+__all__ = ["LANDMARKS", "OPTIONAL_LANDMARKS", "GROUPS", "CONTOURS", "NON_SPEECH", "EYELIDS", "landmark_names"]
 
-GROUPS = ("anchor", "outline", "eye", "brow", "nose", "jaw", "cheek", "outer_lip", "inner_lip", "teeth")
-"""Landmark groups a viseme set may use (``"teeth"`` only for the optional :data:`OPTIONAL_LANDMARKS`)."""
+GROUPS = ("anchor", "outline", "eye", "brow", "nose", "jaw", "cheek", "outer_lip", "inner_lip", "teeth", "eyelid")
+"""Landmark groups a viseme set may use (``"teeth"`` and ``"eyelid"`` for the optional :data:`OPTIONAL_LANDMARKS`)."""
 
 LANDMARKS = (
     # (name, group, fixed)
@@ -50,12 +57,19 @@ LANDMARKS = (
 )
 """tuple of (name, group, fixed): the default template, 52 points."""
 
+EYELIDS = ("eyelid_l_upper", "eyelid_l_lower", "eyelid_r_upper", "eyelid_r_lower")
+"""The middle of each eyelid's edge, upper and lower, per eye (left is the image's)."""
+
 OPTIONAL_LANDMARKS = (
     ("upper_teeth", "teeth", False),  # cutting edge of the upper incisors, at the mouth's middle
     ("lower_teeth", "teeth", False),  # cutting edge of the lower incisors, at the mouth's middle
+    *((name, "eyelid", False) for name in EYELIDS),
 )
-"""tuple of (name, group, fixed): landmarks a set may add to the template (not fixed: both are
-hidden behind closed lips, and the lower teeth move with the jaw)."""
+"""tuple of (name, group, fixed): landmarks a set may add to the template (not fixed: the teeth are
+hidden behind closed lips and the lower teeth move with the jaw; the lids close in a blink)."""
+
+NON_SPEECH = ("blink",)
+"""Labels of a set's images that are not visemes: no phone maps to them, the shape model leaves them out."""
 
 CONTOURS = {
     "outer_lip": ("mouth_corner_l", "upper_outer_l2", "upper_outer_l1", "upper_outer_mid", "upper_outer_r1",
