@@ -165,13 +165,16 @@ class FrameRenderer:
     step : int
         Coarse-grid spacing of the fast warp field, in output pixels.
     fine_step : int
-        Its spacing around the lips.
+        Its spacing around the lips. 4: the lip mesh carries the lips, and the
+        smooth warp, without the inner-lip points, bends no harder there than
+        a 4 px grid follows (measured: the same worst field error, 0.40 px,
+        over what frames show as with 2 px, at two thirds of the frame time).
     check_folds : bool
         Record in :attr:`folds` every frame whose warp folds the image;
         :meth:`fold_warning` summarises them.
     """
 
-    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, fine_step=2, check_folds=True):
+    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, fine_step=4, check_folds=True):
         self.width, self.height = size or (visemes.width, visemes.height)
         self.scale = np.array([self.width / visemes.width, self.height / visemes.height])
         self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
@@ -291,15 +294,27 @@ class FrameRenderer:
         # The backward maps: for each output pixel, where to read in each source.
         warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
         moving, lips = self.regions(geometry)
-        fast = FastField(warp, self.width, self.height, step=self.step, window=Window(moving, self.feather,
-                         self.width, self.height), fine_region=lips, fine_step=self.fine_step, exact_at=centres)
+        # A frame shows the warped images inside its face region only (the base is outside): there the
+        # field is needed, full, and nowhere else. Whole images (the labeller's previews) fade it out.
+        # Beyond the region the field fades out over two samples, where no frame pixel comes from it.
+        window = (Window((bx0, by0, bx1 - 1, by1 - 1), 2 * self.step, self.width, self.height) if box is not None
+                  else Window(moving, self.feather, self.width, self.height))
+        fast = FastField(warp, self.width, self.height, step=self.step, window=window, fine_region=lips,
+                         fine_step=self.fine_step, exact_at=centres)
         fields, (x0, y0) = fast.active_maps()
         fields = [fields] if len(todo) == 1 else fields
         smooth_only = None
         if self.mesh is not None:
             smooth_only = self._lip_maps(geometry, sources, fields, (x0, y0))
         if self.check_folds:
-            determinants = jacobian_min(fast, per_warp=True, where=smooth_only)
+            shown = smooth_only
+            if box is not None:
+                # Only what the frame shows of the images counts: inside the box, outside the lip mesh.
+                def shown(points, inner=smooth_only):
+                    inside = ((points[:, 0] >= bx0) & (points[:, 0] < bx1) & (points[:, 1] >= by0)
+                              & (points[:, 1] < by1))
+                    return inside if inner is None else inside & inner(points)
+            determinants = jacobian_min(fast, per_warp=True, where=shown)
             if self.mesh is not None:
                 flips = [self.mesh.flipped(g).any() for g in [geometry, *sources]]
                 determinants = np.where(np.array(flips[1:]) | flips[0], np.minimum(determinants, -1.0),
@@ -504,7 +519,10 @@ class FrameRenderer:
             return image.copy(), head
         centres, values = _distinct(target, still[None])
         warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
-        fast = FastField(warp, self.width, self.height, step=self.step, window=self._border, exact_at=centres)
+        # The head's motion is nearly rigid, a field with no sharp bends: samples twice as sparse as the
+        # mouth's, and no correction at the landmarks (it would cost more than the rest of the warp;
+        # the sparse field is within a fraction of a pixel of them).
+        fast = FastField(warp, self.width, self.height, step=2 * self.step, window=self._border)
         field, (x0, y0) = fast.active_maps()
         out = image.copy()
         height, width = field.shape[:2]

@@ -231,19 +231,20 @@ class LipMesh:
             if areas[k] > 1e-3:
                 cv2.fillConvexPoly(ids, fixed[k], int(k), shift=_SHIFT)
         covered = ids != 255
-        # Affine maps frame triangle -> source triangle: [x y 1] M = source.
+        # Affine maps frame triangle -> source triangle: [x y 1] M = source. Each coefficient is looked up
+        # per pixel from a table indexed by the triangle's number (row 255, no triangle, is zero).
         homogeneous = np.concatenate([corners, np.ones((len(corners), 3, 1))], axis=2)
-        usable = areas > 1e-3
-        ys, xs = np.nonzero(covered)
-        which = ids[ys, xs]
-        px, py = (xs + x0).astype(np.float32)[:, None], (ys + y0).astype(np.float32)[:, None]
+        usable = np.flatnonzero(areas > 1e-3)
+        xs = np.arange(x0, x1, dtype=np.float32)[None, :]
+        ys = np.arange(y0, y1, dtype=np.float32)[:, None]
         out = []
         for source in sources:
-            matrices = np.zeros((len(corners), 3, 2), dtype=np.float32)
-            matrices[usable] = np.linalg.solve(homogeneous[usable], source[self.triangles[usable]])
-            m = matrices[which]
-            field = np.zeros((y1 - y0, x1 - x0, 2), dtype=np.float32)
-            field[ys, xs] = px * m[:, 0] + py * m[:, 1] + m[:, 2]
+            table = np.zeros((256, 3, 2), dtype=np.float32)
+            table[usable] = np.linalg.solve(homogeneous[usable], source[self.triangles[usable]])
+            field = np.empty((y1 - y0, x1 - x0, 2), dtype=np.float32)
+            for axis in range(2):
+                a, b, c = (np.take(table[:, row, axis], ids) for row in range(3))
+                field[..., axis] = a * xs + b * ys + c
             out.append(field)
         return out, covered
 
@@ -255,6 +256,28 @@ def _polygon_area(points):
 
 _THREE_PX = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
 _TWO_PX = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+def _moved_into(mask, pixels, offset, size):
+    """`mask` and `pixels` translated by `offset` into an area of `size`: a copy for whole pixels, else resampled."""
+    width, height = size
+    dx, dy = offset
+    if float(dx).is_integer() and float(dy).is_integer():
+        # The upper teeth stay put, the usual case: slicing, no resampling.
+        a = np.zeros((height, width), dtype=np.float32)
+        c = np.zeros((height, width, 3), dtype=np.float32)
+        dx, dy = int(dx), int(dy)
+        h, w = mask.shape
+        sx0, sy0 = max(0, -dx), max(0, -dy)
+        tx0, ty0 = max(0, dx), max(0, dy)
+        tw, th = min(w - sx0, width - tx0), min(h - sy0, height - ty0)
+        if tw > 0 and th > 0:
+            a[ty0:ty0 + th, tx0:tx0 + tw] = mask[sy0:sy0 + th, sx0:sx0 + tw]
+            c[ty0:ty0 + th, tx0:tx0 + tw] = pixels[sy0:sy0 + th, sx0:sx0 + tw]
+        return a, c
+    matrix = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
+    return (cv2.warpAffine(mask, matrix, size, flags=cv2.INTER_LINEAR, borderValue=0.0),
+            cv2.warpAffine(pixels, matrix, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+
 
 DEFAULT_CAVITY = np.array([0.10, 0.03, 0.04])
 """RGB of the mouth's cavity where no image shows an interior: a dark red-brown."""
@@ -381,9 +404,7 @@ class MouthInterior:
             if layer is None:
                 continue
             pixels, mask, (lx, ly) = layer
-            matrix = np.array([[1.0, 0.0, lx + shift[0] - x0], [0.0, 1.0, ly + shift[1] - y0]])
-            a = cv2.warpAffine(mask, matrix, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
-            c = cv2.warpAffine(pixels, matrix, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            a, c = _moved_into(mask, pixels, (lx + shift[0] - x0, ly + shift[1] - y0), size)
             # Over what is already there: the layers do not overlap, bar a pixel of their shared edge.
             colour += (c - colour) * a[..., None]
             alpha += (1.0 - alpha) * a
