@@ -11,6 +11,8 @@ from imagehead.cli import main
 from imagehead.trajectory import TargetRules
 from imagehead.trajectory.concatenate import join_weight, select_units
 
+from .conftest import GRID
+
 RAW = TargetRules(trim=False)
 
 
@@ -137,3 +139,36 @@ def test_the_command_line_renders_from_a_corpus_and_refuses_a_set_without_one(sp
     result = CliRunner().invoke(main, ["say", "hello", "--engine", "concatenate", "-o", str(tmp_path / "e.json")])
     assert result.exit_code == 2 and "no motion/ folder" in result.output and "--corpus" in result.output
     assert not (tmp_path / "e.json").exists()
+
+
+def test_a_sentence_of_corpus_words_is_made_of_whole_words(speaker):
+    """Limited domain (table 6.2): every word is in the corpus, so units are whole words and phrases."""
+    utterance = imagehead.utterance_from_text("place white with p two soon")
+    assert [w for w, _, _ in utterance.words] == "place white with p two soon".split()
+    track = imagehead.animate(utterance, speaker, engine="concatenate")
+    assert track.info["domain"] == "words" and track.info["captured"] == pytest.approx(1.0)
+    units = [u["phones"].split() for u in track.info["units"]]
+    assert [w for unit in units for w in unit if w != "sil"] == "place white with p two soon".split()
+    assert len(units) == 2  # "place white" from one clip, "with p two soon" from the other
+    assert [u["from"] for u in track.info["units"]] == ["pwij3p", "swwp2s"]
+    # A word outside the corpus: back to phone units.
+    other = imagehead.animate(imagehead.utterance_from_text("place white with a box"), speaker, engine="concatenate")
+    assert other.info["domain"] == "phones"
+
+
+def test_utterances_know_their_words(tmp_path):
+    from imagehead.capture.corpus import read_words, write_words
+
+    spoken = imagehead.utterance_from_text("Bob bought a map.")
+    assert [w for w, _, _ in spoken.words] == ["bob", "bought", "a", "map"]
+    assert all(a in spoken.bounds and b in spoken.bounds for _, a, b in spoken.words)
+    aligned = imagehead.utterance_from_audio(GRID / "swwp2s.wav", "set white with p two soon")
+    assert [w for w, _, _ in aligned.words] == "set white with p two soon".split()
+    starts = [a for _, a, _ in aligned.words]
+    assert starts == sorted(starts) and all(a in aligned.bounds for a in starts)
+    path = tmp_path / "x.words"
+    write_words(aligned.words, path)
+    assert read_words(path) == aligned.words
+    path.write_text("0.1 0.2\n")
+    with pytest.raises(imagehead.InputError, match=r"x.words:1: a words line is START END WORD"):
+        read_words(path)

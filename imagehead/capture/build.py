@@ -43,6 +43,7 @@ from ..visemes import load_visemes
 from ..visemes.maps import MAPS, VISEME_SETS
 from ..visemes.template import EYELIDS, LANDMARKS, OPTIONAL_LANDMARKS
 from ..visemes.vset import save_visemes
+from .corpus import write_words
 from .detector import separate_lips
 from .record import write_capture
 from .video import read_video_frames
@@ -415,6 +416,8 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
         for video, capture, utterance in takes:
             write_capture(capture, motion / f"{video.stem}.csv")
             write_timings(utterance, motion / f"{video.stem}.lab")
+            if utterance.words:
+                write_words(utterance.words, motion / f"{video.stem}.words")
         if output.exists():
             output.rmdir()
         shutil.move(str(staging), str(output))  # a rename: staging is beside the output

@@ -3,7 +3,9 @@
 On disk a corpus is a folder of pairs with one stem: ``NAME.csv``, the
 tracked, stabilised landmark trajectory (:func:`~imagehead.capture.write_capture`'s
 format, what ``imagehead track`` writes) and ``NAME.lab``, its phones timed
-on the same clock (HTK label format, :func:`~imagehead.speech.write_timings`).
+on the same clock (HTK label format, :func:`~imagehead.speech.write_timings`),
+with, where the words are known, ``NAME.words``: a line ``START END WORD``
+(seconds, on phone boundaries) per word, for whole-word units.
 ``imagehead capture`` keeps one in a captured set's ``motion/`` folder; a
 corpus grows by adding pairs (:func:`add_to_corpus`, or another capture's
 files copied in). A ``.csv`` without its ``.lab`` is not part of it.
@@ -20,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import write_text_atomic
 from ..errors import InputError
 from ..speech.timings import read_timings, write_timings
 from .record import read_capture, write_capture
 from .retarget import retarget_points
 
-__all__ = ["CorpusEntry", "MotionCorpus", "load_corpus", "add_to_corpus", "SILENCES"]
+__all__ = ["CorpusEntry", "MotionCorpus", "load_corpus", "add_to_corpus", "read_words", "write_words", "SILENCES"]
 
 SILENCES = ("sil", "sp")
 """Phones that are silence; in a corpus and an utterance both are one unit, ``sil``."""
@@ -53,6 +56,8 @@ class CorpusEntry:
         Frames with a face, seconds.
     params : (n_frames, n_components) float ndarray
         Each frame in the set's shape model.
+    words : tuple of (str, float, float), optional
+        The words, where the corpus has them.
     """
 
     name: str
@@ -60,6 +65,7 @@ class CorpusEntry:
     bounds: np.ndarray
     times: np.ndarray
     params: np.ndarray
+    words: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -113,10 +119,12 @@ def load_corpus(directory, visemes, model):
         found = np.isfinite(points).all(axis=(1, 2))
         if found.sum() < 2:
             raise InputError(f"motion corpus {str(root)!r}: {motion.name} has fewer than two frames with a face")
+        words = motion.with_suffix(".words")
         entries.append(CorpusEntry(name=motion.stem, phones=tuple(unit_phone(p) for p in utterance.phones),
                                    bounds=np.asarray(utterance.bounds, dtype=np.float64),
                                    times=np.asarray(capture.times[found], dtype=np.float64),
-                                   params=model.project(points[found])))
+                                   params=model.project(points[found]),
+                                   words=read_words(words) if words.exists() else None))
     if not entries:
         raise InputError(f"motion corpus {str(root)!r} holds no utterance: it needs NAME.csv (tracked motion) "
                          "with NAME.lab (its phones) beside it")
@@ -139,4 +147,26 @@ def add_to_corpus(directory, name, capture, utterance):
         raise InputError(f"motion corpus {str(root)!r} already has an utterance {name!r}")
     write_capture(capture, motion)
     write_timings(utterance, labels)
+    if utterance.words:
+        write_words(utterance.words, motion.with_suffix(".words"))
     return motion, labels
+
+
+def write_words(words, path):
+    """Write ``(word, start, end)`` triples as ``START END WORD`` lines, atomically."""
+    write_text_atomic(path, "".join(f"{a:.9g} {b:.9g} {w}\n" for w, a, b in words))
+
+
+def read_words(path):
+    """Read a ``.words`` file (see the module docstring); InputError naming the line if it is malformed."""
+    words = []
+    for number, line in enumerate(Path(path).read_text(encoding="utf-8").splitlines(), 1):
+        parts = line.split()
+        if not parts:
+            continue
+        try:
+            start, end, word = float(parts[0]), float(parts[1]), parts[2]
+        except (IndexError, ValueError):
+            raise InputError(f"{path}:{number}: a words line is START END WORD, got {line!r}") from None
+        words.append((word.lower(), start, end))
+    return tuple(words)

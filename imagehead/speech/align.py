@@ -18,6 +18,7 @@ one-letter word said alone as the letter's name ("a" as ``ˈeɪ``), so such a
 word is phonemized before a fixed second word ("a man": ``ɐ``, unstressed).
 """
 
+import dataclasses
 import re
 import threading
 
@@ -234,9 +235,26 @@ def align_words(audio, sr, words, *, pronunciations=None, source="audio", force=
     elif result[-1][0] == PAUSE:
         result[-1] = (SILENCE, *result[-1][1:])
     utterance = Utterance.from_segments(result, audio=audio, sr=sr, source=source)
+    utterance = dataclasses.replace(utterance, words=_spoken_words(aligned, pronunciations, utterance))
     if not force:
         _check_coverage(utterance, mono, sr, words, source)
     return utterance
+
+
+def _spoken_words(aligned, pronunciations, utterance):
+    """Return the aligned words timed on the utterance's phone boundaries, fillers and phone stretches left out."""
+    words = []
+    for word, phones in aligned:
+        name = re.sub(r"\(\d+\)$", "", word)
+        if not phones or name in pronunciations or name.startswith("<") or name.upper() == "SIL":
+            continue
+        start, end = phones[0][1] * _FRAME_S, phones[-1][2] * _FRAME_S
+        # Snap to the nearest phone boundaries (the utterance dropped empty phones).
+        a = float(utterance.bounds[int(np.argmin(np.abs(utterance.bounds - start)))])
+        b = float(utterance.bounds[int(np.argmin(np.abs(utterance.bounds - end)))])
+        if b > a and (not words or a >= words[-1][2]):
+            words.append((name, a, b))
+    return tuple(words) or None
 
 
 def _word_segments(word, phones, *, stressed=True):

@@ -92,5 +92,12 @@ def trim_to_speech(utterance):
         return utterance
     # Each cut moved the boundary shared with the silence beside the run
     # (first > 0 and last < n - 1 above), so that silence takes the time.
+    words = None
+    if utterance.words is not None:
+        # A word keeps the phones it had: its times follow their trimmed boundaries.
+        old = utterance.bounds
+        words = tuple((w, float(bounds[int(np.searchsorted(old, a))]), float(bounds[int(np.searchsorted(old, b))]))
+                      for w, a, b in utterance.words)
+        words = tuple(word for word in words if word[2] > word[1])
     return Utterance(tuple(phones), bounds, audio=utterance.audio, sr=utterance.sr, source=utterance.source,
-                     stress=utterance.stress)
+                     stress=utterance.stress, words=words)

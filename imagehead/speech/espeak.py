@@ -25,7 +25,9 @@ lower their stress in a phrase ("by the sea": ``b aɪ``; "to go to":
 ``ɡ ˌoʊ``).
 """
 
+import dataclasses
 import json
+import re
 import subprocess
 import sys
 import threading
@@ -132,10 +134,37 @@ def synthesize(text, *, voice="en-us", rate=175):
     sr = reply["sr"]
     audio = np.frombuffer(pcm, dtype=np.int16).astype(np.float32) / 32768.0
     source = f"espeak-ng voice {voice}"
-    return Utterance.from_segments(
+    utterance = Utterance.from_segments(
         _events_to_segments([tuple(e) for e in reply["events"]], len(audio), sr, source),
         audio=audio, sr=sr, source=source,
     )
+    return dataclasses.replace(utterance, words=spoken_words(text, utterance, voice=voice))
+
+
+def spoken_words(text, utterance, *, voice="en-us"):
+    """Return the words of `text` timed on an utterance espeak-ng spoke: its words laid on its phones.
+
+    espeak-ng times phones, not words, so each word's phones (:func:`phonemize`)
+    are matched in order against the spoken phones, silences skipped. None
+    where the two disagree (espeak-ng joined words, "on the", or spelled a
+    number out as several): no word times rather than wrong ones.
+    """
+    written = re.findall(r"[^\W_]+(?:'[^\W_]+)*", text.lower())
+    try:
+        said = phonemize(text, voice=voice)
+    except InputError:
+        return None
+    if len(said) != len(written):
+        return None
+    spoken = [(k, p) for k, p in enumerate(utterance.phones) if p not in (SILENCE, PAUSE)]
+    words, at = [], 0
+    for word, phones in zip(written, said, strict=True):
+        chunk = spoken[at:at + len(phones)]
+        if [p for _, p in chunk] != phones:
+            return None
+        words.append((word, float(utterance.bounds[chunk[0][0]]), float(utterance.bounds[chunk[-1][0] + 1])))
+        at += len(phones)
+    return tuple(words) if at == len(spoken) else None
 
 
 def _events_to_segments(events, n_samples, sr, source):

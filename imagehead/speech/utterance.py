@@ -37,6 +37,11 @@ class Utterance:
         other phone is None. Omitted, every phone's stress is unknown (a
         tuple of None). Which source knows what is told in
         :mod:`imagehead.speech`.
+    words : sequence of (str, float, float), optional
+        The words spoken, lower case, each with its start and end in seconds
+        (on phone boundaries), where the source knows them: the aligner and
+        espeak-ng do; timing files do not. Silences between words are no
+        word.
 
     Raises
     ------
@@ -50,6 +55,7 @@ class Utterance:
     sr: int | None = None
     source: str | None = field(default=None, compare=False)
     stress: tuple | None = None
+    words: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self):
         phones = tuple(self.phones)
@@ -89,6 +95,12 @@ class Utterance:
         object.__setattr__(self, "phones", phones)
         object.__setattr__(self, "bounds", bounds)
         object.__setattr__(self, "stress", stress)
+        if self.words is not None:
+            words = tuple((str(w), float(a), float(b)) for w, a, b in self.words)
+            if any(not (bounds[0] <= a < b <= bounds[-1]) for _, a, b in words) or any(
+                    later[1] < earlier[2] for earlier, later in zip(words, words[1:], strict=False)):
+                raise InputError(f"utterance{where}: its words must be in order, within its time and not overlap")
+            object.__setattr__(self, "words", words)
         object.__setattr__(self, "audio", audio)
         if self.sr is not None:
             object.__setattr__(self, "sr", int(self.sr))

@@ -24,6 +24,7 @@ its stretch, blended in the same way. The result is an ordinary
 :class:`~imagehead.trajectory.Track`, so every renderer and sink works.
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -71,15 +72,19 @@ def unit_cost(target, bounds, i, j, entry, k):
     return cost
 
 
-def select_units(target, bounds, corpus):
+def select_units(target, bounds, corpus, *, overlap=True):
     """Cover the target's phones with the fewest, longest corpus fragments (thesis table 5.2).
 
     Parameters
     ----------
     target : sequence of str
-        Phones as units match them.
+        Phones as units match them (or words, in the limited-domain mode).
     bounds : (n + 1,) ndarray
     corpus : MotionCorpus
+    overlap : bool
+        Start each unit on the last one's last phone (the thesis's
+        ``i <- j``), to blend over it; False: on the next one (whole words,
+        joined where they meet).
 
     Returns
     -------
@@ -105,7 +110,10 @@ def select_units(target, bounds, corpus):
             units.append((i, j, best))
             if j == n - 1:
                 break
-            i, shared = j, True  # the next unit starts on this one's last phone: the blend's overlap
+            if overlap:
+                i, shared = j, True  # the next unit starts on this one's last phone: the blend's overlap
+            else:
+                i = j + 1
             continue
         if shared:
             # No longer unit starts on the last unit's last phone, which that unit covers whole.
@@ -166,7 +174,7 @@ def _joins(units, bounds):
     return out
 
 
-def concatenate(times, target, bounds, corpus, fallback):
+def concatenate(times, target, bounds, corpus, fallback, *, overlap=True):
     """Return the concatenated trajectory at `times`, and what it was made of.
 
     Parameters
@@ -186,7 +194,7 @@ def concatenate(times, target, bounds, corpus, fallback):
     captured : (n_times,) ndarray
         Each frame's share from captured fragments.
     """
-    units = select_units(target, bounds, corpus)
+    units = select_units(target, bounds, corpus, overlap=overlap)
     joins = _joins(units, bounds)
     shortest = float(np.diff(bounds).min())
     half = 0.5 * BLEND_SHARE * shortest
@@ -209,6 +217,54 @@ def concatenate(times, target, bounds, corpus, fallback):
             captured[active] += weight[active]
         params[active] += weight[active, None] * part
     return params, units, captured
+
+
+def word_tokens(phones, bounds, words):
+    """Split an utterance into words and the silences between them: ``(labels, bounds)`` of the tokens.
+
+    Each word covers its phones; a phone outside every word (a silence, or
+    a sound no word claims) is a token of its own, named as units name
+    phones. The tokens tile the utterance as its phones do.
+    """
+    labels, cuts, i = [], [bounds[0]], 0
+    starts = {round(float(a), 9): (w, round(float(b), 9)) for w, a, b in words}
+    n = len(phones)
+    while i < n:
+        key = round(float(bounds[i]), 9)
+        if key in starts:
+            word, end = starts[key]
+            j = int(np.argmin(np.abs(bounds - end)))
+            if j > i:
+                labels.append(word)
+                cuts.append(bounds[j])
+                i = j
+                continue
+        labels.append(phones[i])
+        cuts.append(bounds[i + 1])
+        i += 1
+    return labels, np.asarray(cuts, dtype=np.float64)
+
+
+def limited_domain(utterance, corpus, unit_phone):
+    """Return the target and corpus as words when every word said is in the corpus (table 6.2), else None.
+
+    Returns
+    -------
+    (target labels, target bounds, corpus of word tokens) or None
+    """
+    if not utterance.words or not all(entry.words for entry in corpus.entries):
+        return None
+    phones = [unit_phone(p) for p in utterance.phones]
+    labels, bounds = word_tokens(phones, np.asarray(utterance.bounds, dtype=np.float64), utterance.words)
+    entries, vocabulary = [], set()
+    for entry in corpus.entries:
+        entry_labels, entry_bounds = word_tokens(list(entry.phones), entry.bounds, entry.words)
+        vocabulary.update(w for w, _, _ in entry.words)
+        entries.append(dataclasses.replace(entry, phones=tuple(entry_labels), bounds=entry_bounds))
+    said = {w for w, _, _ in utterance.words}
+    if not said or not said <= vocabulary:
+        return None
+    return labels, bounds, dataclasses.replace(corpus, entries=tuple(entries))
 
 
 BILABIALS = ("p", "b", "m")
@@ -288,13 +344,22 @@ class ConcatenateEngine(Engine):
         target = [unit_phone(p) for p in utterance.phones]
         bounds = np.asarray(utterance.bounds, dtype=np.float64)
         fallback = dominance_blend(times, targets)
-        params, units, captured = concatenate(times, target, bounds, motion, fallback)
+        words = limited_domain(utterance, motion, unit_phone)
+        if words is not None:
+            # Every word said is in the corpus: whole words and phrases, joined where words meet.
+            labels, word_bounds, by_word = words
+            params, units, captured = concatenate(times, labels, word_bounds, by_word, fallback, overlap=False)
+            shown, motion = labels, by_word
+        else:
+            params, units, captured = concatenate(times, target, bounds, motion, fallback)
+            shown = target
         params, closed = close_bilabials(times, params, fallback, target, bounds, model, visemes)
-        lacking = sorted({target[i] for i, _, source in units if source is None})
+        lacking = sorted({shown[i] for i, _, source in units if source is None})
         info = {"captured": float(captured.mean()) if len(captured) else 0.0,
-                "units": [{"phones": " ".join(target[i:j + 1]),
+                "units": [{"phones": " ".join(shown[i:j + 1]),
                            "from": None if source is None else motion.entries[source[0]].name}
                           for i, j, source in units],
+                "domain": "words" if words is not None else "phones",
                 "fallback_phones": lacking, "corpus": str(motion.root), "closures_restored": closed}
         return EngineResult(params, info)
 
