@@ -154,7 +154,8 @@ def add_to_corpus(directory, name, capture, utterance):
 
 def write_words(words, path):
     """Write ``(word, start, end)`` triples as ``START END WORD`` lines, atomically."""
-    write_text_atomic(path, "".join(f"{a:.9g} {b:.9g} {w}\n" for w, a, b in words))
+    # To the nanosecond, as the timing files keep the phone boundaries the words stand on.
+    write_text_atomic(path, "".join(f"{a:.9f} {b:.9f} {w}\n" for w, a, b in words))
 
 
 def read_words(path):

@@ -348,7 +348,7 @@ class FrameRenderer:
         outer = self.mesh.outer_polygon(geometry)
         box = _clip_box(np.floor(outer.min(axis=0)) - 1, np.ceil(outer.max(axis=0)) + 2, origin, (width, height))
         inside = (polygon_mask(outer, box, antialias=False) > 0).astype(np.uint8)
-        depth = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        depth = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_5)
         maps, covered = self.mesh.maps(geometry, sources, box)
         share = np.where(covered, np.clip(depth / LIP_BLEND_PX, 0.0, 1.0), 0.0).astype(np.float32)[..., None]
         bx0, by0, bx1, by1 = box

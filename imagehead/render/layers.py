@@ -60,7 +60,7 @@ def region_weights(points, width, height, *, margin, feather):
     """Return the face layer's feathered mask around `points`: 1 within `margin` of their hull, 0 beyond.
 
     The weight falls as a smoothstep from 1 at `margin` px outside the hull
-    to 0 at ``margin + feather`` px. It is computed at quarter resolution
+    to 0 at ``margin + feather`` px. It is computed at up to quarter resolution
     (a smooth ramp loses nothing) and clipped so that pixels beyond the ramp
     are exactly the base's.
 
@@ -70,15 +70,19 @@ def region_weights(points, width, height, *, margin, feather):
     box : (x0, y0, x1, y1)
         Where `weights` lies in the image; outside it the weight is 0.
     """
-    box = _box(points, margin + feather + 2, width, height)
+    # The coarser the grid, the further the ramp strays from where it should be: at most a quarter
+    # of the feather per cell, and no coarser than 4 px (a cell is a third of a 512 px face's feather).
+    q = int(np.clip(feather // 4, 1, 4))
+    box = _box(points, margin + feather + 2 + q, width, height)
     x0, y0, x1, y1 = box
-    q = 4
     small = (max(1, -(-(x1 - x0) // q)), max(1, -(-(y1 - y0) // q)))
     hull = cv2.convexHull(np.asarray(points, dtype=np.float32)).reshape(-1, 2)
     inside = np.zeros((small[1], small[0]), dtype=np.uint8)
     cv2.fillPoly(inside, [_fixed_point((hull - [x0, y0] + 0.5) / q - 0.5)], 255, shift=_SHIFT)
-    # Distance (quarter-resolution pixels) from the hull, 0 inside it.
-    distance = cv2.distanceTransform(255 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * q
+    # Distance (quarter-resolution pixels) from the hull, 0 inside it. The 5x5 chamfer mask, not
+    # DIST_MASK_PRECISE: OpenCV's exact transform differs by a few 1e-6 from call to call (measured),
+    # which can turn a pixel over a grey level, and frames must be the same, byte for byte.
+    distance = cv2.distanceTransform(255 - inside, cv2.DIST_L2, cv2.DIST_MASK_5) * q
     t = np.clip((distance - margin) / feather, 0.0, 1.0)
     small_weights = 1.0 - t * t * (3.0 - 2.0 * t)
     weights = cv2.resize(small_weights, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)

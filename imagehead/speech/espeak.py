@@ -156,6 +156,13 @@ def spoken_words(text, utterance, *, voice="en-us"):
         return None
     if len(said) != len(written):
         return None
+    # The counts can agree by chance (two words joined, a number spelt out as two): every written
+    # word must be one word to espeak-ng on its own too.
+    try:
+        if any(len(phonemize(word, voice=voice)) != 1 for word in written):
+            return None
+    except InputError:
+        return None
     spoken = [(k, p) for k, p in enumerate(utterance.phones) if p not in (SILENCE, PAUSE)]
     words, at = [], 0
     for word, phones in zip(written, said, strict=True):

@@ -219,26 +219,34 @@ def concatenate(times, target, bounds, corpus, fallback, *, overlap=True):
     return params, units, captured
 
 
+WORD_TOKEN = "word:"
+"""Prefix of a word's token, so that a word ("uh") never matches a phone of the same name."""
+ON_BOUNDARY_S = 1e-4
+"""A word's start or end this close to a phone boundary is on it (files keep times to 100 ns or 1 ns)."""
+
+
 def word_tokens(phones, bounds, words):
     """Split an utterance into words and the silences between them: ``(labels, bounds)`` of the tokens.
 
-    Each word covers its phones; a phone outside every word (a silence, or
-    a sound no word claims) is a token of its own, named as units name
-    phones. The tokens tile the utterance as its phones do.
+    Each word covers its phones and is labelled ``word:WORD``; a phone
+    outside every word (a silence, or a sound no word claims) is a token of
+    its own, named as units name phones. The tokens tile the utterance as
+    its phones do.
     """
+    bounds = np.asarray(bounds, dtype=np.float64)
+    spans = {}
+    for word, start, end in words:
+        i, j = int(np.argmin(np.abs(bounds - start))), int(np.argmin(np.abs(bounds - end)))
+        if abs(bounds[i] - start) < ON_BOUNDARY_S and abs(bounds[j] - end) < ON_BOUNDARY_S and j > i:
+            spans[i] = (WORD_TOKEN + word, j)
     labels, cuts, i = [], [bounds[0]], 0
-    starts = {round(float(a), 9): (w, round(float(b), 9)) for w, a, b in words}
-    n = len(phones)
-    while i < n:
-        key = round(float(bounds[i]), 9)
-        if key in starts:
-            word, end = starts[key]
-            j = int(np.argmin(np.abs(bounds - end)))
-            if j > i:
-                labels.append(word)
-                cuts.append(bounds[j])
-                i = j
-                continue
+    while i < len(phones):
+        if i in spans:
+            label, j = spans[i]
+            labels.append(label)
+            cuts.append(bounds[j])
+            i = j
+            continue
         labels.append(phones[i])
         cuts.append(bounds[i + 1])
         i += 1
@@ -259,10 +267,11 @@ def limited_domain(utterance, corpus, unit_phone):
     entries, vocabulary = [], set()
     for entry in corpus.entries:
         entry_labels, entry_bounds = word_tokens(list(entry.phones), entry.bounds, entry.words)
-        vocabulary.update(w for w, _, _ in entry.words)
+        # The words found on the phones, not the file's list: a word off the boundaries is no unit.
+        vocabulary.update(label for label in entry_labels if label.startswith(WORD_TOKEN))
         entries.append(dataclasses.replace(entry, phones=tuple(entry_labels), bounds=entry_bounds))
-    said = {w for w, _, _ in utterance.words}
-    if not said or not said <= vocabulary:
+    said = {label for label in labels if label.startswith(WORD_TOKEN)}
+    if not said or len(said) < len({w for w, _, _ in utterance.words}) or not said <= vocabulary:
         return None
     return labels, bounds, dataclasses.replace(corpus, entries=tuple(entries))
 
@@ -354,9 +363,9 @@ class ConcatenateEngine(Engine):
             params, units, captured = concatenate(times, target, bounds, motion, fallback)
             shown = target
         params, closed = close_bilabials(times, params, fallback, target, bounds, model, visemes)
-        lacking = sorted({shown[i] for i, _, source in units if source is None})
+        lacking = sorted({shown[i].removeprefix(WORD_TOKEN) for i, _, source in units if source is None})
         info = {"captured": float(captured.mean()) if len(captured) else 0.0,
-                "units": [{"phones": " ".join(shown[i:j + 1]),
+                "units": [{"phones": " ".join(label.removeprefix(WORD_TOKEN) for label in shown[i:j + 1]),
                            "from": None if source is None else motion.entries[source[0]].name}
                           for i, j, source in units],
                 "domain": "words" if words is not None else "phones",

@@ -330,7 +330,9 @@ def moving_region(points, shape, *, margin=MOVING_MARGIN):
     cv2.fillPoly(inside, [polygon], 1, shift=bits)
     cv2.polylines(inside, [polygon], True, 1, shift=bits)  # a hull of one or two points has no area
     reach = margin * float(np.ptp(points[:, 0]))
-    distance = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    # The 5x5 chamfer mask: DIST_MASK_PRECISE varies by a few 1e-6 from call to call, which could move a pixel
+    # across the margin, and the same set must always give the same images.
+    distance = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_5)
     return distance <= reach
 
 

@@ -28,11 +28,14 @@ _IDENTITY = {}
 def _identity(width, height):
     """(height, width, 2) float32 pixel positions, cached per size."""
     key = (width, height)
-    if key not in _IDENTITY:
-        _IDENTITY.clear()
+    # Held in a local: render threads share the cache, and another may clear it between our set and return.
+    grid = _IDENTITY.get(key)
+    if grid is None:
         ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
-        _IDENTITY[key] = np.dstack([xs, ys])
-    return _IDENTITY[key]
+        grid = np.dstack([xs, ys])
+        _IDENTITY.clear()
+        _IDENTITY[key] = grid
+    return grid
 
 
 class Window:
