@@ -222,13 +222,11 @@ def pitch_accents(utterance, *, min_gap=0.3, semitones=1.5):
         return []
     st = np.full(len(f0), np.nan)
     st[voiced] = 12 * np.log2(f0[voiced] / np.median(f0[voiced]))
-    filled = np.where(voiced, st, -np.inf)
     smooth = np.convolve(np.where(voiced, st, 0.0), np.ones(5) / 5, mode="same")
     weight = np.convolve(voiced.astype(float), np.ones(5) / 5, mode="same")
     smooth = np.where(voiced, smooth / np.maximum(weight, 1e-9), -np.inf)
     peaks = [n for n in range(1, len(smooth) - 1)
-             if smooth[n] >= semitones and smooth[n] >= smooth[n - 1] and smooth[n] > smooth[n + 1]
-             and np.isfinite(filled[n])]
+             if smooth[n] >= semitones and smooth[n] >= smooth[n - 1] and smooth[n] > smooth[n + 1]]
     found = [(float(times[n]), float(min(1.0, 0.5 + (smooth[n] - semitones) / 8.0))) for n in peaks]
     return _spaced(sorted(found, key=lambda a: -a[1]), min_gap)
 

@@ -25,20 +25,11 @@ import numpy as np
 from .._io import write_text_atomic
 from ..errors import InputError
 from ..speech.timings import read_timings, write_timings
+from ..trajectory.concatenate import unit_phone
 from .record import read_capture, write_capture
 from .retarget import retarget_points
 
-__all__ = ["CorpusEntry", "MotionCorpus", "load_corpus", "add_to_corpus", "read_words", "write_words", "SILENCES"]
-
-SILENCES = ("sil", "sp")
-"""Phones that are silence; in a corpus and an utterance both are one unit, ``sil``."""
-
-
-def unit_phone(phone):
-    """Return the phone as units match it: silences are one, stress digits are dropped."""
-    phone = phone.rstrip("012")
-    return "sil" if phone in SILENCES else phone
-
+__all__ = ["CorpusEntry", "MotionCorpus", "load_corpus", "add_to_corpus", "read_words", "write_words"]
 
 @dataclass(frozen=True)
 class CorpusEntry:

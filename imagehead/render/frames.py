@@ -454,18 +454,22 @@ class FrameRenderer:
         self._lids = [(index[f"eyelid_{side}_upper"], index[f"eyelid_{side}_lower"]) for side in "lr"
                       if f"eyelid_{side}_upper" in index and f"eyelid_{side}_lower" in index]
         self.blink = "blink" if "blink" in visemes.labels and self._lids else None
+        rest = self.geometries[self.base]
+        eye_corners = [k for k, name in enumerate(names)
+                       if name.startswith("eye_") and name.endswith(("_inner", "_outer"))]
+        # Each eye's two corners: the eye corners nearest its upper lid.
+        self._lid_corners = [sorted(eye_corners, key=lambda k: np.hypot(*(rest[k] - rest[upper])))[:2]
+                             for upper, _ in self._lids]
         # The labelled blink geometry: the shape model, made of speech, rounds its lids open.
         self._blink_geometry = self.to_pixels(visemes.geometry("blink")) if self.blink else None
         if self._blink_geometry is not None:
             # Shut lids as a tracker sees them may cross (the lower point above the upper):
             # they are one line then, where the two meet.
-            rest_geometry = self.geometries[self.base]
             for upper, lower in self._lids:
-                down = rest_geometry[lower] - rest_geometry[upper]
+                down = rest[lower] - rest[upper]
                 shut = self._blink_geometry
                 if (shut[lower] - shut[upper]) @ down / max(np.hypot(*down), 1e-9) < 0.5:
                     shut[upper] = shut[lower] = (shut[upper] + shut[lower]) / 2
-        rest = self.geometries[self.base]
         head = rest[~self._anchors]
         corners = [index[n] for n in ("eye_l_outer", "eye_r_outer") if n in index]
         self._eye_span = float(np.ptp(rest[corners, 0])) if len(corners) == 2 else 0.35 * self.width
@@ -542,8 +546,7 @@ class FrameRenderer:
         """
         out = image.copy()
         still = self.geometries[self.base].copy()
-        for upper, lower in self._lids:
-            corners = self._eye_corner_indices(still, upper)
+        for (upper, lower), corners in zip(self._lids, self._lid_corners, strict=True):
             if self._blink_geometry is not None:
                 shut_upper, shut_lower = self._blink_geometry[upper], self._blink_geometry[lower]
             else:
@@ -587,12 +590,6 @@ class FrameRenderer:
                                                                                    warped[1], closure, 0.0)
             still[upper], still[lower] = upper_at, lower_at
         return out, still
-
-    def _eye_corner_indices(self, geometry, upper):
-        """Return the two eye-corner landmarks nearest the upper lid `upper`: its eye's corners."""
-        corners = [k for k, name in enumerate(self.landmark_names) if name.startswith("eye_")
-                   and name.endswith(("_inner", "_outer"))]
-        return sorted(corners, key=lambda k: np.hypot(*(geometry[k] - geometry[upper])))[:2]
 
     def region(self, geometry):
         """Return the face layer's mask for a frame of `geometry`: ``(weights, (x0, y0, x1, y1))``.

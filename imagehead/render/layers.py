@@ -311,7 +311,7 @@ class MouthInterior:
     """
 
     def __init__(self, names, geometries, image, mesh):
-        self.names, self.geometries, self._image, self.mesh = list(names), geometries, image, mesh
+        self.geometries, self._image, self.mesh = geometries, image, mesh
         index = {name: k for k, name in enumerate(names)}
         self.pairs = lip_pairs(names)
         self.teeth = (index["upper_teeth"], index["lower_teeth"]) if {"upper_teeth", "lower_teeth"} <= set(index) \
@@ -323,8 +323,8 @@ class MouthInterior:
         self._layers = {}
         self._cavity = None
 
-    def _split(self, geometry):
-        """(upper polygon, lower polygon) of an image's interior."""
+    def _upper(self, geometry):
+        """Return the upper part of an image's interior as a polygon: above the split line."""
         inner = self.mesh.inner_polygon(geometry)
         upper = np.array([geometry[u] for u, _ in self.pairs])
         lower = np.array([geometry[v] for _, v in self.pairs])
@@ -339,9 +339,7 @@ class MouthInterior:
         line = np.vstack([geometry[left], middle, geometry[right]])
         top = inner[inner[:, 1] <= np.interp(inner[:, 0], line[:, 0], line[:, 1])]
         top = top[np.argsort(top[:, 0])]
-        bottom = inner[inner[:, 1] > np.interp(inner[:, 0], line[:, 0], line[:, 1])]
-        bottom = bottom[np.argsort(bottom[:, 0])]
-        return np.vstack([line, top[::-1]]), np.vstack([line, bottom[::-1]])
+        return np.vstack([line, top[::-1]])
 
     def layers(self, label):
         """Return image `label`'s upper and lower interior layers, each ``(pixels, alpha, (x0, y0))`` or None."""
@@ -355,8 +353,7 @@ class MouthInterior:
             # The pixels wholly inside, less two: the contour's own pixels are part lip,
             # and a sliver of a gap (a mouth at rest) is lip edge and shadow, not teeth.
             whole = cv2.erode(polygon_mask(inner, box, antialias=False), _TWO_PX) > 0
-            upper_polygon, _ = self._split(geometry)
-            upper = polygon_mask(upper_polygon, box, antialias=False) > 0
+            upper = polygon_mask(self._upper(geometry), box, antialias=False) > 0
             pixels = image[y0:y1, x0:x1].astype(np.float32)
             if image.dtype == np.uint8:
                 pixels /= 255.0

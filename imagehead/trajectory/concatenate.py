@@ -34,8 +34,11 @@ from ..errors import InputError
 from .engines import dominance_blend
 from .registry import Engine, EngineResult, Option, register_engine
 
-__all__ = ["ConcatenateEngine", "select_units", "unit_cost", "align_fragment", "join_weight", "BLEND_SHARE"]
+__all__ = ["ConcatenateEngine", "unit_phone", "select_units", "unit_cost", "align_fragment", "join_weight",
+           "BLEND_SHARE"]
 
+SILENCES = ("sil", "sp")
+"""Phones that are silence; in a corpus and an utterance both are one unit, ``sil``."""
 BLEND_SHARE = 0.5
 """A join's blend lasts this share of the utterance's shortest phone (thesis: "a fraction of the smallest
 phone-to-phone interval, to prevent large fragments dominating")."""
@@ -43,6 +46,12 @@ CONTEXT_COST = 1e-3
 """Cost (s^2, as the timing term) of each neighbouring phone that differs from the target's; a second
 neighbour counts a quarter. Timing decides between fragments first (10 ms of duration difference a phone
 is 1e-4 s^2), context where timings are alike."""
+
+
+def unit_phone(phone):
+    """Return the phone as units match it: silences are one, stress digits are dropped."""
+    phone = phone.rstrip("012")
+    return "sil" if phone in SILENCES else phone
 
 
 def unit_cost(target, bounds, i, j, entry, k):
@@ -253,7 +262,7 @@ def word_tokens(phones, bounds, words):
     return labels, np.asarray(cuts, dtype=np.float64)
 
 
-def limited_domain(utterance, corpus, unit_phone):
+def limited_domain(utterance, corpus):
     """Return the target and corpus as words when every word said is in the corpus (table 6.2), else None.
 
     Returns
@@ -341,7 +350,7 @@ class ConcatenateEngine(Engine):
 
     def trajectory(self, times, targets, model, *, corpus=None, utterance=None, visemes=None):
         """Return the concatenated trajectory at `times`; ``info`` says how much is captured motion."""
-        from ..capture.corpus import load_corpus, unit_phone
+        from ..capture.corpus import load_corpus
 
         if utterance is None or visemes is None:
             raise InputError("the concatenate engine needs the utterance and the viseme set: use imagehead.animate")
@@ -353,7 +362,7 @@ class ConcatenateEngine(Engine):
         target = [unit_phone(p) for p in utterance.phones]
         bounds = np.asarray(utterance.bounds, dtype=np.float64)
         fallback = dominance_blend(times, targets)
-        words = limited_domain(utterance, motion, unit_phone)
+        words = limited_domain(utterance, motion)
         if words is not None:
             # Every word said is in the corpus: whole words and phrases, joined where words meet.
             labels, word_bounds, by_word = words
