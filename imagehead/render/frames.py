@@ -32,6 +32,7 @@ import numpy as np
 from ..errors import InputError
 from ..visemes.template import NON_SPEECH
 from ..warp import DEFAULT_STEP, FastField, RBFWarp, Window, jacobian_min
+from ..warp.field import _identity
 from .layers import MOVING_GROUPS, LipMesh, MouthInterior, close_lips, lip_pairs, polygon_mask, region_weights
 
 __all__ = ["FrameRenderer", "FoldWarning", "blend_weight", "output_size", "MAX_SIZE"]
@@ -60,7 +61,11 @@ def blend_weight(params, first, second):
     return float(np.clip((np.asarray(params) - first) @ step / length2, 0.0, 1.0))
 
 
-def _distinct(centres, values, tolerance=0.25):
+_MERGE_PX = 0.25
+"""Landmarks closer than this (output px) are one warp centre (see :func:`_distinct`)."""
+
+
+def _distinct(centres, values, tolerance=_MERGE_PX):
     """Merge centres closer than `tolerance` px (a closure labelled on one pixel): one centre, the values' mean.
 
     A smooth warp cannot send one point two ways; the closed lips' two
@@ -79,21 +84,57 @@ def _distinct(centres, values, tolerance=0.25):
     return centres[keep], values[:, keep]
 
 
-def _moved(layer, weights, origin, transform, width, height):
-    """Move a layer (pixels and weights from `origin`) by a 2x3 similarity; return them over their new box."""
-    x0, y0 = origin
-    h, w = weights.shape
-    corners = np.array([[x0, y0], [x0 + w, y0], [x0, y0 + h], [x0 + w, y0 + h]], dtype=np.float64)
-    moved = corners @ transform[:, :2].T + transform[:, 2]
-    nx0, ny0 = np.maximum(np.floor(moved.min(axis=0)).astype(int) - 1, 0)
-    nx1, ny1 = np.minimum(np.ceil(moved.max(axis=0)).astype(int) + 2, [width, height])
-    # From layer coordinates into the new box's: shift, transform, shift back.
-    local = transform.copy()
-    local[:, 2] = transform[:, :2] @ [x0, y0] + transform[:, 2] - [nx0, ny0]
-    size = (int(nx1 - nx0), int(ny1 - ny0))
-    pixels = cv2.warpAffine(layer, local, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    moved_weights = cv2.warpAffine(weights, local, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
-    return pixels, moved_weights, (int(nx0), int(ny0), int(nx1), int(ny1))
+_IDENTITY_2X3 = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+class _AffineWithin:
+    """Moves a picture by an affine map inside a window, fading to still beyond it.
+
+    Where the window's weight is 1 the map is exact, and ``cv2.warpAffine``
+    draws it (fixed point, as ``cv2.remap`` samples, at a third of the cost
+    of a float field); only the ring where the weight fades gets a field,
+    ``p + w(p) (inverse(p) - p)``, from pixel positions and weights kept
+    from one frame to the next; beyond the ring the picture stays as it is.
+
+    Parameters
+    ----------
+    window : Window
+    width, height : int
+        The picture's size.
+    """
+
+    def __init__(self, window, width, height):
+        bx0, by0, bx1, by1 = window.box
+        ox0, oy0, ox1, oy1 = window.outer
+        # Pixel centres inside the box have weight 1 exactly.
+        ix0, iy0 = max(int(np.ceil(bx0)), ox0), max(int(np.ceil(by0)), oy0)
+        ix1, iy1 = max(min(int(np.floor(bx1)) + 1, ox1), ix0), max(min(int(np.floor(by1)) + 1, oy1), iy0)
+        self.inner = (ix0, iy0, ix1, iy1)
+        self.strips = []
+        for x0, y0, x1, y1 in [(ox0, oy0, ox1, iy0), (ox0, iy1, ox1, oy1), (ox0, iy0, ix0, iy1),
+                               (ix1, iy0, ox1, iy1)]:
+            if x1 > x0 and y1 > y0:
+                ys, xs = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+                weight = window(np.column_stack([xs.ravel(), ys.ravel()])).reshape(xs.shape).astype(np.float32)
+                self.strips.append(((x0, y0, x1, y1), xs, ys, weight))
+
+    def __call__(self, image, inverse):
+        """Return `image` moved by the affine map whose backward map (output to source) is `inverse`."""
+        out = image.copy()
+        ix0, iy0, ix1, iy1 = self.inner
+        if ix1 > ix0 and iy1 > iy0:
+            local = inverse.copy()
+            local[:, 2] = inverse[:, :2] @ [ix0, iy0] + inverse[:, 2]
+            out[iy0:iy1, ix0:ix1] = cv2.warpAffine(image, local, (ix1 - ix0, iy1 - iy0),
+                                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                                   borderMode=cv2.BORDER_REPLICATE)
+        (a, b, c), (d, e, f) = inverse.astype(np.float32)
+        for (x0, y0, x1, y1), xs, ys, weight in self.strips:
+            field = np.empty((*xs.shape, 2), np.float32)
+            field[..., 0] = xs + weight * ((a - 1) * xs + b * ys + c)
+            field[..., 1] = ys + weight * (d * xs + (e - 1) * ys + f)
+            out[y0:y1, x0:x1] = cv2.remap(image, field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out
 
 
 def _clip_box(lo, hi, origin, size):
@@ -162,23 +203,29 @@ class FrameRenderer:
         landmarks are scaled once, so every warp runs at the output size.
     kernel : str
         RBF kernel (see :data:`imagehead.warp.KERNELS`).
-    step : int
+    step : int, optional
         Coarse-grid spacing of the fast warp field, in output pixels.
-    fine_step : int
-        Its spacing around the lips. 4: the lip mesh carries the lips, and the
-        smooth warp, without the inner-lip points, bends no harder there than
-        a 4 px grid follows (measured: the same worst field error, 0.40 px,
-        over what frames show as with 2 px, at two thirds of the frame time).
+        Default: :data:`~imagehead.warp.DEFAULT_STEP` (8), or twice
+        `fine_step` where that is less.
+    fine_step : int, optional
+        Its spacing around the lips. Default: 4, or half the smallest
+        distance between two of the warps' landmarks in any viseme where that
+        is less (at least 1): the field is made exact at the landmarks by
+        changing the samples around each, which needs two landmarks to be
+        two samples apart (a small face, or a small output). 4: the lip mesh
+        carries the lips, and the smooth warp, without the inner-lip points,
+        bends no harder there than a 4 px grid follows (measured: the same
+        worst field error, 0.40 px, over what frames show as with 2 px, at two
+        thirds of the frame time).
     check_folds : bool
         Record in :attr:`folds` every frame whose warp folds the image;
         :meth:`fold_warning` summarises them.
     """
 
-    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, fine_step=4, check_folds=True):
+    def __init__(self, visemes, model, *, size=None, kernel="tps", step=None, fine_step=None, check_folds=True):
         self.width, self.height = size or (visemes.width, visemes.height)
         self.scale = np.array([self.width / visemes.width, self.height / visemes.height])
-        self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
-        self.feather = 4 * step
+        self.kernel, self.check_folds = kernel, check_folds
         lips = np.array([g in ("outer_lip", "inner_lip") for g in visemes.groups])
         # The eyelids move only in a blink, which is drawn on the base (see liveliness): not the speech warps'.
         self._moving = ~visemes.fixed & (np.array(visemes.groups) != "eyelid")
@@ -223,6 +270,23 @@ class FrameRenderer:
             self.interior = MouthInterior(visemes.names, self.geometries, self.image, self.mesh)
             names = list(visemes.names)
             self._corners = (names.index("inner_corner_l"), names.index("inner_corner_r"))
+        if fine_step is None:
+            fine_step = int(np.clip(np.floor(self._closest_centres() / 2), 1, 4))
+        self.fine_step = int(fine_step)
+        self.step = int(step) if step is not None else min(DEFAULT_STEP, 2 * self.fine_step)
+        self.feather = 4 * self.step
+        self._brow_field = self._unit_brow_field()
+
+    def _closest_centres(self):
+        """Return the smallest distance (output px) between two of the warps' distinct landmarks in any viseme."""
+        closest = np.inf
+        for geometry in self.geometries.values():
+            points = geometry[self._centres]
+            d = np.hypot(*(points[:, None] - points[None]).transpose(2, 0, 1))
+            # Closed lips labelled on one pixel are one centre (see _distinct).
+            d = d[np.triu(d >= _MERGE_PX, 1)]
+            closest = min(closest, float(d.min()) if d.size else np.inf)
+        return closest
 
     def regions(self, geometry):
         """Return boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
@@ -435,11 +499,8 @@ class FrameRenderer:
             self.interior.draw(face, geometry, mix, origin=(x0, y0))
         life = getattr(track, "life", None)
         if life is not None and not life.still_at(index):
-            out, head = self.living_base(life, index)
-            # The face layer moves with the head, rigidly.
-            face, weights, (x0, y0, x1, y1) = _moved(face, weights, (x0, y0), head, self.width, self.height)
-        else:
-            out = self.image(self.base).copy()
+            return self.living_frame(life, index, face, weights, (x0, y0, x1, y1))
+        out = self.image(self.base).copy()
         # The face layer over the base: cv2.blendLinear weighs per pixel, in C.
         out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
         return out
@@ -451,6 +512,8 @@ class FrameRenderer:
         index = {name: k for k, name in enumerate(names)}
         self._anchors = groups == "anchor"
         self._brows = np.flatnonzero(groups == "brow")
+        # What holds still when the brows rise: the eyes' corners and lids.
+        self._eye_points = np.flatnonzero(np.isin(groups, ("eye", "eyelid")))
         self._lids = [(index[f"eyelid_{side}_upper"], index[f"eyelid_{side}_lower"]) for side in "lr"
                       if f"eyelid_{side}_upper" in index and f"eyelid_{side}_lower" in index]
         self.blink = "blink" if "blink" in visemes.labels and self._lids else None
@@ -483,6 +546,7 @@ class FrameRenderer:
         border = 0.04 * min(self.width, self.height)
         self._border = Window((2 * border, 2 * border, self.width - 2 * border, self.height - 2 * border), border,
                               self.width, self.height)
+        self._head_move = _AffineWithin(self._border, self.width, self.height)
 
     @property
     def blinks(self):
@@ -501,38 +565,61 @@ class FrameRenderer:
         shift = self._pivot - rotation @ self._pivot + self._depth * np.array([np.sin(yaw), np.sin(pitch)])
         return np.hstack([rotation, shift[:, None]])
 
-    def living_base(self, life, index):
-        """Return the base image of frame `index` of a lively track, and the head's transform (2x3).
+    def living_frame(self, life, index, face, weights, box):
+        """Return frame `index` of a lively track from its face layer (pixels and weights over `box`).
 
         The rest image with its eyes shut as far as the frame's blink has
-        them (:meth:`shut_eyes`), then warped so that its brows rise and every
-        landmark but the anchors moves with the head; the warp fades out
-        before the picture's edge, which never moves.
+        them (:meth:`shut_eyes`), the face layer over it, the brows raised
+        (:meth:`_unit_brow_field`), and the whole picture then moved by the head
+        (:meth:`head_transform`): one warp, exactly the similarity inside two
+        border widths of the picture's edge, fading over one, and nothing over
+        the last, so the edge never moves. The face layer goes on before the
+        head moves, so it moves with the head by the same field as the skin
+        around it and no seam opens between them.
         """
-        image, still = self.image(self.base), self.geometries[self.base]
         closure = 1.0 - float(life.eyes[index]) if self._lids else 0.0
-        if closure > 0:
-            image, still = self.shut_eyes(image, closure)
+        out = self.shut_eyes(self.image(self.base), closure)[0] if closure > 0 else self.image(self.base).copy()
+        x0, y0, x1, y1 = box
+        out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
+        lift = float(life.brows[index]) * BROW_RAISE * self._eye_span
+        # A raise under remap's sub-pixel step (1/32 px) cannot move a sample.
+        if self._brow_field is not None and lift > 1 / 32:
+            (bx0, by0), unit = self._brow_field
+            height, width = unit.shape[:2]
+            field = _identity(self.width, self.height)[by0:by0 + height, bx0:bx0 + width] + lift * unit
+            out[by0:by0 + height, bx0:bx0 + width] = cv2.remap(out, field, None, cv2.INTER_LINEAR,
+                                                               borderMode=cv2.BORDER_REPLICATE)
         head = self.head_transform(life.head[index])
-        target = still.copy()
-        if len(self._brows):
-            target[self._brows, 1] -= float(life.brows[index]) * BROW_RAISE * self._eye_span
-        moving = ~self._anchors
-        target[moving] = target[moving] @ head[:, :2].T + head[:, 2]
-        if np.abs(target - still).max() < HOLD_PX:
-            return image.copy(), head
-        centres, values = _distinct(target, still[None])
+        if np.abs(head - _IDENTITY_2X3).max() * max(self.width, self.height) < HOLD_PX:
+            return out
+        return self._head_move(out, cv2.invertAffineTransform(head))
+
+    def _unit_brow_field(self):
+        """Return where the brows' warp acts and its backward displacement per pixel of raise: ``((x0, y0), field)``.
+
+        A smooth warp inside a box around the brows: the brows rise, the eyes'
+        corners and lids stay, and the warp fades to nothing at the box's
+        edge. A raise of `lift` pixels reads each pixel from ``lift`` times
+        this field below it: the warp to first order in the raise, which a
+        brow's few pixels keep within a tenth of a pixel of the exact one.
+        None when the set has no brows or no eyes to hold still.
+        """
+        if not len(self._brows) or len(self._eye_points) < 2:
+            return None
+        still = self.geometries[self.base]
+        brows, eyes = still[self._brows], still[self._eye_points]
+        reach = max(float(np.median(eyes[:, 1]) - brows[:, 1].mean()), 2.0)
+        box = (brows[:, 0].min() - reach, brows[:, 1].min() - 1.5 * reach, brows[:, 0].max() + reach,
+               brows[:, 1].max() + 0.5 * reach)
+        # A unit raise: the brows read from a pixel below them, the eyes from where they are.
+        centres, values = _distinct(np.vstack([brows, eyes]), np.vstack([brows + [0.0, 1.0], eyes])[None])
         warp = RBFWarp.from_estimate(centres, values, kernel=self.kernel)
-        # The head's motion is nearly rigid, a field with no sharp bends: samples twice as sparse as the
-        # mouth's, and no correction at the landmarks (it would cost more than the rest of the warp;
-        # the sparse field is within a fraction of a pixel of them).
-        fast = FastField(warp, self.width, self.height, step=2 * self.step, window=self._border)
-        field, (x0, y0) = fast.active_maps()
-        out = image.copy()
+        fast = FastField(warp, self.width, self.height, step=self.step,
+                         window=Window(box, 0.5 * reach, self.width, self.height))
+        field, origin = fast.active_maps()
         height, width = field.shape[:2]
-        out[y0:y0 + height, x0:x0 + width] = cv2.remap(image, field, None, cv2.INTER_LINEAR,
-                                                       borderMode=cv2.BORDER_REPLICATE)
-        return out, head
+        x0, y0 = origin
+        return origin, field - _identity(self.width, self.height)[y0:y0 + height, x0:x0 + width]
 
     def shut_eyes(self, image, closure):
         """Return `image` (the rest image) with its eyes `closure` of the way shut, and its geometry so.
@@ -580,7 +667,7 @@ class FrameRenderer:
             ys, xs = np.mgrid[y0:y1, x0:x1]
             points = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64)
             fade = Window((x0 + 2, y0 + 2, x1 - 3, y1 - 3), 2.0, self.width, self.height)(points)[:, None]
-            mapped = warp(points)
+            mapped = warp(points, dtype=np.float32)
             warped = []
             for k, label in enumerate(labels):
                 field = (points + (mapped[:, 2 * k:2 * k + 2] - points) * fade).astype(np.float32)

@@ -28,7 +28,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import RBFInterpolator
 
 from ..errors import InputError
 from .engines import dominance_blend
@@ -162,6 +161,9 @@ def align_fragment(entry, k, n, bounds, i, times):
     near = (moved >= target[0] - reach) & (moved <= target[-1] + reach)
     if near.sum() < 3:
         near = np.ones(len(moved), dtype=bool)
+    # Imported here: scipy.interpolate takes 0.4 s to import, a sixth of a short render.
+    from scipy.interpolate import RBFInterpolator
+
     interpolant = RBFInterpolator(moved[near, None], entry.params[near], kernel="cubic", degree=1)
     return interpolant(np.asarray(times, dtype=np.float64)[:, None])
 

@@ -32,7 +32,6 @@ import os
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.interpolate import BSpline
 
 from ..errors import InputError
 from .registry import Engine, EngineResult, Option, register_engine
@@ -80,6 +79,9 @@ def spline_basis(x, knot_vector, derivative=0):
     # limit from the left (one ulp inside).
     x = np.clip(np.asarray(x, dtype=np.float64), T[3], np.nextafter(T[-4], -np.inf))
     m = len(T)
+    # Imported here: scipy.interpolate takes 0.4 s to import, a sixth of a short render.
+    from scipy.interpolate import BSpline
+
     basis = BSpline.design_matrix(x, T, 3 - derivative)
     # d/dt B_{i,d} = d / (T[i+d] - T[i]) B_{i,d-1} - d / (T[i+d+1] - T[i+1]) B_{i+1,d-1}
     # (0/0 terms vanish): lift the lower-degree basis one degree at a time.

@@ -8,9 +8,10 @@ displacement is sampled on a coarse grid and, around the lips where it bends
 hardest, on a fine one, upsampled with OpenCV's bicubic resize, and added
 back to the identity. The samples sit exactly where
 ``cv2.resize`` reads them, so the upsampled field is a known cubic spline of
-the samples; a compactly supported correction (Wendland C2 kernels on the
-landmarks) then makes it exact at every landmark. Folds are found from the
-Jacobian of the samples.
+the samples; the smallest change of the samples that the landmarks' bicubic
+weights read as their residual then makes it exact at every landmark, with
+no work per pixel. Folds are found from the Jacobian of the samples, that
+change included.
 """
 
 import cv2
@@ -95,8 +96,49 @@ class _Grid:
 
     def at(self, points):
         """Return the upsampled displacement at arbitrary points (as ``cv2.resize`` interpolates)."""
+        ky, kx, c = self.samples.shape
+        return self.weights(points) @ self.samples.reshape(ky * kx, c).astype(np.float64)
+
+    def weights(self, points):
+        """Return the bicubic weights of every sample at `points`: ``(m, ky * kx)``, as ``cv2.resize`` has them."""
+        ky, kx = self.samples.shape[:2]
         local = points - [self.x0, self.y0]
-        return _upsampled_at(self.samples, self.width, self.height, local)
+        sx = (local[:, 0] + 0.5) * kx / self.width - 0.5
+        sy = (local[:, 1] + 0.5) * ky / self.height - 0.5
+        fx, fy = np.floor(sx), np.floor(sy)
+        wx, wy = _cubic_weights(sx - fx), _cubic_weights(sy - fy)
+        # cv2.resize clamps at the rim: a clamped index takes its neighbour's weight too.
+        ix = np.clip(fx.astype(int)[:, None] + np.arange(-1, 3), 0, kx - 1)
+        iy = np.clip(fy.astype(int)[:, None] + np.arange(-1, 3), 0, ky - 1)
+        rows = np.repeat(np.arange(len(points)), 16)
+        columns = (iy[:, :, None] * kx + ix[:, None, :]).ravel()
+        out = np.zeros((len(points), ky * kx))
+        np.add.at(out, (rows, columns), (wy[:, :, None] * wx[:, None, :]).ravel())
+        return out
+
+    def make_exact(self, points, displacement, tolerance=1e-3):
+        """Change the samples as little as possible so the upsampled field has `displacement` at `points`.
+
+        The smallest change (in the least-squares sense) of the samples that
+        the points' bicubic weights read as the residual: a correction that
+        reaches two samples around each point (as far as the bicubic kernel
+        does), is in the samples themselves (so the upsampled field, the
+        fold check and :meth:`at` all see it), and costs no work per pixel.
+        Points whose residual is below `tolerance` px are left alone.
+        """
+        ky, kx, c = self.samples.shape
+        weights = self.weights(points)
+        residual = displacement - weights @ self.samples.reshape(ky * kx, c).astype(np.float64)
+        needed = np.abs(residual).max(axis=1) > tolerance
+        if not needed.any():
+            return
+        weights, residual = weights[needed], residual[needed]
+        gram = weights @ weights.T
+        # Two points in one cell make the system nearly singular: a whisker of damping keeps the
+        # change bounded there and leaves every other point exact to well under the tolerance.
+        gram[np.diag_indices_from(gram)] += 1e-9 * np.trace(gram) / len(gram)
+        change = weights.T @ np.linalg.solve(gram, residual)
+        self.samples += change.reshape(ky, kx, c).astype(np.float32)
 
     def contains(self, points):
         p = self.pad
@@ -130,55 +172,6 @@ def _cubic_weights(t):
     u = 1 - t
     w2 = ((a + 2) * u - (a + 3)) * u * u + 1
     return np.stack([w0, w1, w2, 1 - w0 - w1 - w2], axis=-1)
-
-
-def _upsampled_at(samples, width, height, points):
-    """Bicubic value of `samples` (ky, kx, c) at `points` of a width x height image, as ``cv2.resize`` has it."""
-    ky, kx = samples.shape[:2]
-    sx = (points[:, 0] + 0.5) * kx / width - 0.5
-    sy = (points[:, 1] + 0.5) * ky / height - 0.5
-    fx, fy = np.floor(sx), np.floor(sy)
-    wx, wy = _cubic_weights(sx - fx), _cubic_weights(sy - fy)
-    ix = np.clip(fx.astype(int)[:, None] + np.arange(-1, 3), 0, kx - 1)
-    iy = np.clip(fy.astype(int)[:, None] + np.arange(-1, 3), 0, ky - 1)
-    patch = samples[iy[:, :, None], ix[:, None, :]]  # (n, 4, 4, c)
-    return np.einsum("nijc,ni,nj->nc", patch, wy, wx)
-
-
-def _wendland(r):
-    r = np.minimum(r, 1.0)
-    return (1 - r) ** 4 * (4 * r + 1)
-
-
-class _Correction:
-    """Wendland C2 bumps on the landmarks that cancel the upsampling's residual there."""
-
-    def __init__(self, centres, residual, radius):
-        d = np.sqrt(((centres[:, None] - centres[None]) ** 2).sum(axis=2)) / radius
-        self.centres, self.radius = centres, radius
-        self.coefficients = np.linalg.solve(_wendland(d), residual)  # positive definite for distinct centres
-
-    def at(self, points):
-        d = np.sqrt(((points[:, None] - self.centres[None]) ** 2).sum(axis=2)) / self.radius
-        return _wendland(d) @ self.coefficients
-
-    def add_to(self, field, channels=slice(None), origin=(0, 0)):
-        """Add the bumps (of the given channels) to a (height, width, c) field, in place.
-
-        The field's pixel (0, 0) is the image's pixel `origin`.
-        """
-        height, width = field.shape[:2]
-        centres = self.centres - np.asarray(origin, dtype=np.float64)
-        reach = int(np.ceil(self.radius)) + 1
-        offsets = np.arange(-reach, reach + 1)
-        # Every centre's square patch at once: (n, side, side) pixel positions.
-        px = np.floor(centres[:, 0]).astype(int)[:, None, None] + offsets[None, None, :]
-        py = np.floor(centres[:, 1]).astype(int)[:, None, None] + offsets[None, :, None]
-        px, py = np.broadcast_arrays(px, py)
-        d = np.hypot(px - centres[:, 0, None, None], py - centres[:, 1, None, None]) / self.radius
-        keep = (d < 1) & (px >= 0) & (px < width) & (py >= 0) & (py < height)
-        values = _wendland(d[keep])[:, None] * self.coefficients[np.nonzero(keep)[0]][:, channels]
-        np.add.at(field.reshape(-1, field.shape[2]), py[keep] * width + px[keep], values.astype(np.float32))
 
 
 class FastField:
@@ -216,18 +209,20 @@ class FastField:
             if x1 - x0 >= 4 and y1 - y0 >= 4:
                 self.levels.append((_Grid(warp, x0, y0, x1 - x0, y1 - y0, fine_step, pad=2 * fine_step,
                                           window=window), (x0, y0, x1, y1)))
-        self.correction = None
         if exact_at is not None and len(exact_at):
             points = np.asarray(exact_at, dtype=np.float64)
             points = points[self._inside_active(points)]
             exact = warp(points) - np.tile(points, warp.n_warps)
             if window is not None:
                 exact *= window(points)[:, None]
-            residual = exact - self._displacement_at(points)
-            needed = np.abs(residual).max(axis=1) > 1e-3
-            if needed.any():
-                spacing = self.levels[-1][0].step
-                self.correction = _Correction(points[needed], residual[needed], radius=2.0 * spacing)
+            # Each point's field comes from the finest grid that holds it: that grid is made exact there.
+            owner = np.full(len(points), -1)
+            for level, (grid, _) in enumerate(self.levels):
+                owner[grid.contains(points)] = level
+            for level, (grid, _) in enumerate(self.levels):
+                mine = owner == level
+                if mine.any():
+                    grid.make_exact(points[mine], exact[mine])
 
     def _inside_active(self, points):
         x0, y0, x1, y1 = self.active
@@ -252,10 +247,7 @@ class FastField:
         Returns ``(m, 2k)`` for k warps sharing centres.
         """
         points = np.asarray(points, dtype=np.float64)
-        value = np.tile(points, self.n_warps) + self._displacement_at(points)
-        if self.correction is not None:
-            value = value + self.correction.at(points)
-        return value
+        return np.tile(points, self.n_warps) + self._displacement_at(points)
 
     def active_maps(self):
         """Return the field over the active area only, and where that area starts.
@@ -275,8 +267,6 @@ class FastField:
             field = np.ascontiguousarray(self.levels[0][0].upsample(pair))
             for grid, (gx0, gy0, gx1, gy1) in self.levels[1:]:
                 field[gy0 - y0:gy1 - y0, gx0 - x0:gx1 - x0] = grid.upsample(pair)
-            if self.correction is not None:
-                self.correction.add_to(field, pair, origin=(x0, y0))
             cv2.add(field, identity, dst=field)
             fields.append(field)
         return (fields[0] if self.n_warps == 1 else fields), (x0, y0)
