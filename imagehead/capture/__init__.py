@@ -9,6 +9,8 @@
   frame of a video, mapped onto the template's landmark names (the
   ``imagehead[capture]`` extra).
 - :mod:`.build`: ``imagehead capture``, a person's own viseme set (4.2, 5.2.1).
+- :mod:`.mesh3d`: the same person's 3D head, their captured 3D viseme shapes
+  as morph targets of their Face Mesh (6.3), which capture writes as ``face.glb``.
 - :mod:`.retarget`: captured motion driving another face (4.4.2).
 """
 

@@ -21,9 +21,12 @@ stored as each viseme's dominance. Visemes no phone of the videos shows are
 filled from the nearest articulatory class, with a warning.
 
 The tracked trajectories and their timed phones are kept in ``motion/``: a
-motion corpus of the person.
+motion corpus of the person. Where the tracker gives 3D points, the same
+chosen frames also make ``face.glb``, the person's 3D head with their own
+visemes as morph targets (thesis 6.3; :mod:`.mesh3d`), filled alike.
 """
 
+import functools
 import shutil
 import warnings
 from dataclasses import dataclass
@@ -45,10 +48,14 @@ from ..visemes.template import EYELIDS, LANDMARKS, OPTIONAL_LANDMARKS
 from ..visemes.vset import save_visemes
 from .corpus import write_words
 from .detector import separate_lips
+from .mesh3d import stabilise_meshes, viseme_head
 from .record import write_capture
 from .video import read_video_frames
 
-__all__ = ["build_visemes", "CaptureReport", "FILL_ORDER", "CaptureWarning"]
+__all__ = ["build_visemes", "CaptureReport", "FILL_ORDER", "CaptureWarning", "MESH_FILE"]
+
+MESH_FILE = "face.glb"
+"""The 3D head a capture writes beside its manifest."""
 
 FILL_ORDER = {
     "rest": ("bilabial",),
@@ -94,12 +101,15 @@ class CaptureReport:
         Visemes no video showed, and the viseme each was filled from.
     fit_rms : float
         The dominance fit's error on the lip gap, relative to its range.
+    mesh : pathlib.Path or None
+        The person's 3D viseme head (``face.glb`` in the set), when written.
     """
 
     directory: Path
     chosen: dict
     filled: dict
     fit_rms: float
+    mesh: Path | None = None
 
 
 def _mouth(names):
@@ -239,7 +249,8 @@ def _anchors(width, height):
             "corner_bl": (0, height), "edge_left": (0, height / 2)}
 
 
-def build_visemes(videos, output, *, texts=None, timings=None, track=None, progress=None, force=False):
+def build_visemes(videos, output, *, texts=None, timings=None, track=None, progress=None, force=False, mesh=None,
+                  mesh_blink=False):
     """Build a viseme set of the person in `videos`; see the module's notes.
 
     Parameters
@@ -254,11 +265,23 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
         One phone-timing file per video, instead of `texts`.
     track : callable, optional
         ``track(video) -> Capture`` (stabilised): default
-        :func:`imagehead.capture.track.track_video`.
+        :func:`imagehead.capture.track.track_video`, with the 3D mesh of
+        every frame unless `mesh` is False.
     progress : callable, optional
         ``progress(message)`` as each stage starts.
     force : bool
         Accept alignments whose words cover less than half the speech.
+    mesh : bool, optional
+        Write ``face.glb`` in the set, the person's 3D head whose morph
+        targets are their own visemes (:func:`~imagehead.capture.mesh3d.viseme_head`),
+        for ``imagehead say --mesh``. True needs the tracker's 3D points
+        (:attr:`Capture.face_mesh <imagehead.capture.Capture>`); the default,
+        None, writes it when the tracker gives them (the default tracker does).
+    mesh_blink : bool
+        Give ``face.glb`` a ``blink`` target too (the rest with the blink
+        frame's eyelids), when a blink was captured. Off by default: a mesh
+        loader that takes viseme targets only
+        (:func:`~imagehead.mesh.load_mesh_visemes`) refuses a head with one.
 
     Returns
     -------
@@ -268,7 +291,8 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
     ------
     InputError
         Mismatched counts of videos and transcripts, an output that is not
-        new, videos without a face or without a closed-lip or rest frame.
+        new, videos without a face or without a closed-lip or rest frame,
+        and `mesh` True with a tracker that gives no 3D points.
     """
     videos = [Path(v) for v in videos]
     if not videos:
@@ -286,12 +310,19 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
         if not video.is_file():
             raise InputError(f"video {str(video)!r} does not exist")
     if track is None:
-        from .track import track_video as track
+        from .track import track_video
+
+        track = functools.partial(track_video, face_mesh=mesh is not False)
     say = progress or (lambda message: None)
     takes = []
     for video, source in zip(videos, sources, strict=True):
         say(f"tracking {video.name}")
         capture = track(video)
+        if mesh and capture.face_mesh is None:
+            # Before the alignment, which is the slow part.
+            raise InputError(f"the tracking of {str(video)!r} has no 3D points (a landmark file or a 2D "
+                             "tracker): a 3D head needs track_video(face_mesh=True); pass mesh=False for the "
+                             "2D set alone")
         say(f"timing the phones of {video.name}")
         if texts is not None:
             utterance = utterance_from_audio(video, source, force=force)
@@ -339,7 +370,9 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
     if blink is not None:
         chosen["blink"] = blink
     say("registering and cropping the chosen frames")
-    frames = {}
+    frames, raw_rest = {}, None
+    # The 3D head's colours come from the rest frame as the video shows it (where its 3D points project).
+    rest_key = tuple(chosen["rest"] if "rest" in chosen else chosen[filled["rest"]])
     for t, (video, capture, _) in enumerate(takes):
         wanted = [k for label, (tt, k) in chosen.items() if tt == t]
         if wanted:
@@ -348,6 +381,8 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
                 if k not in raw:
                     raise InputError(f"cannot read frame {k} of {str(video)!r}")
                 frames[(t, k)] = _register(raw[k], capture.pose[k])
+                if (t, k) == rest_key:
+                    raw_rest = raw[k]
     every = np.vstack([takes[t][1].points[k] for t, k in chosen.values()])
     (x0, y0), (x1, y1) = every.min(axis=0), every.max(axis=0)
     margin = MARGIN * (x1 - x0)
@@ -370,7 +405,7 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
     # Only the mouth, jaw and cheeks come from each chosen frame; the rest of
     # the picture (eyes, brows, hair, background) from the rest frame, so a
     # blink or a raised brow in one frame does not flicker into the video.
-    rest_frame = tuple(chosen["rest"] if "rest" in chosen else chosen[filled["rest"]])
+    rest_frame = rest_key
     base = frames[rest_frame].astype(np.float32)
     # Every image shows the rest frame's eyes, so its eyelids are the rest frame's too.
     rest_lids = takes[rest_frame[0]][1].points[rest_frame[1]]
@@ -418,11 +453,34 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
             write_timings(utterance, motion / f"{video.stem}.lab")
             if utterance.words:
                 write_words(utterance.words, motion / f"{video.stem}.words")
+        head = None
+        if mesh is not False and all(capture.face_mesh is not None for _, capture, _ in takes):
+            say("building the 3D head")
+            _write_head(staging / MESH_FILE, takes, chosen, filled, rest_frame, raw_rest,
+                        blink if mesh_blink else None)
+            head = output / MESH_FILE
         if output.exists():
             output.rmdir()
         shutil.move(str(staging), str(output))  # a rename: staging is beside the output
     chosen_report = {label: (str(takes[t][0]), k, float(takes[t][1].times[k])) for label, (t, k) in chosen.items()}
-    return CaptureReport(output, chosen_report, filled, fit_rms)
+    return CaptureReport(output, chosen_report, filled, fit_rms, head)
+
+
+def _write_head(path, takes, chosen, filled, rest_frame, rest_image, blink):
+    """Write the person's 3D viseme head: the chosen frames' 3D shapes (filled as the images are)."""
+    from ..mesh.gltf import write_glb
+
+    reference = takes[rest_frame[0]][1].face_mesh[rest_frame[1]]
+    # Every take's 3D meshes in the rest frame's head position, smoothed as the 2D landmarks are.
+    stable = [stabilise_meshes(capture.face_mesh, reference, fps=capture.fps) for _, capture, _ in takes]
+    shapes = {}
+    for label in VISEME_SETS["default"]:
+        t, k = chosen[filled.get(label, label)]
+        shapes[label] = stable[t][k]
+    head = viseme_head(shapes, image=rest_image, image_points=reference,
+                       blink=None if blink is None else stable[blink[0]][blink[1]])
+    write_glb(path, head["vertices"], head["faces"], colours=head["colours"], targets=head["targets"],
+              target_names=head["target_names"])
 
 
 def _fit_dominance(directory, manifest, takes):

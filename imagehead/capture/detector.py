@@ -73,7 +73,8 @@ import numpy as np
 from ..errors import InputError, MissingDependencyError
 from ..visemes.template import LANDMARKS
 
-__all__ = ["NAMES", "EYELIDS", "FACE_MESH_POINTS", "FaceTracker", "detect_face", "require_detector", "separate_lips"]
+__all__ = ["NAMES", "EYELIDS", "FACE_MESH_POINTS", "N_MESH_POINTS", "FaceTracker", "detect_face", "mesh_to_points",
+           "require_detector", "separate_lips"]
 
 EYELIDS = ("eyelid_l_upper", "eyelid_l_lower", "eyelid_r_upper", "eyelid_r_lower")
 """Points beyond the template: the middle of each eyelid, so a capture can tell a blink."""
@@ -103,6 +104,26 @@ _PAIRS = np.array([FACE_MESH_POINTS[name] if isinstance(FACE_MESH_POINTS[name], 
                    else (FACE_MESH_POINTS[name],) * 2 for name in NAMES])
 
 EXTRA = "pip install 'imagehead[capture]'"
+
+N_MESH_POINTS = 478
+"""Points of Face Mesh with its attention model: the 468 of the face surface, then five per iris."""
+
+
+def mesh_to_points(mesh):
+    """Return our named landmarks from a whole Face Mesh.
+
+    Parameters
+    ----------
+    mesh : (..., N_MESH_POINTS, 2 or 3) float array_like
+        Face Mesh's points in pixels, as :meth:`FaceTracker.mesh` gives them.
+
+    Returns
+    -------
+    points : (..., len(NAMES), 2) float ndarray
+        In the order of :data:`NAMES`.
+    """
+    mesh = np.asarray(mesh, dtype=np.float64)[..., :2]
+    return 0.5 * (mesh[..., _PAIRS[:, 0], :] + mesh[..., _PAIRS[:, 1], :])
 
 
 def _face_mesh():
@@ -217,6 +238,28 @@ class FaceTracker:
         image : (H, W, 3) uint8 ndarray, or float in [0, 1]
             RGB; alpha is dropped and grey repeated.
         """
+        mesh = self.mesh(image)
+        return None if mesh is None else mesh_to_points(mesh)
+
+    def mesh(self, image):
+        """Return every Face Mesh point of the face in `image`, in 3D, or None.
+
+        Parameters
+        ----------
+        image : (H, W, 3) uint8 ndarray, or float in [0, 1]
+            RGB; alpha is dropped and grey repeated.
+
+        Returns
+        -------
+        mesh : (N_MESH_POINTS, 3) float ndarray or None
+            x and y in pixels (0 at the left/top edge of the first pixel, y
+            down); z is Face Mesh's depth, relative to the face's centre and
+            smaller toward the camera, which it gives in units of the
+            image's width: it is multiplied by the width here, so all three
+            axes are (roughly) pixels. The 3D points are weakly
+            perspective: x and y are where the point is in the picture.
+            None when no face is found.
+        """
         if self._mesh is None:
             raise InputError("this FaceTracker is closed")
         rgb = _as_rgb8(image)
@@ -229,9 +272,9 @@ class FaceTracker:
         self._first = False
         if not result.multi_face_landmarks:
             return None
-        mesh = np.array([(p.x, p.y) for p in result.multi_face_landmarks[0].landmark], dtype=np.float64)
-        mesh *= [width, height]
-        return 0.5 * (mesh[_PAIRS[:, 0]] + mesh[_PAIRS[:, 1]])
+        mesh = np.array([(p.x, p.y, p.z) for p in result.multi_face_landmarks[0].landmark], dtype=np.float64)
+        # Face Mesh scales z like x ("roughly the same scale as x"): by the width, not the height.
+        return mesh * [width, height, width]
 
     def close(self):
         """Release the detector's graph."""

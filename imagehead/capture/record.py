@@ -10,6 +10,10 @@ coordinates too). A ``.json`` file holds the same as ``{"format":
 "imagehead-capture", "fps", "size", "names", "frames": [{"frame", "time",
 "points", "pose"}]}``. Frames where no face was found have empty landmark
 cells (null in JSON) and a ``nan`` pose.
+
+A Capture from the tracker may also hold the detector's whole 3D mesh per
+frame (:attr:`Capture.face_mesh`, for a 3D viseme head); the files keep
+the named 2D landmarks only, so a Capture read back has none.
 """
 
 import csv
@@ -55,6 +59,12 @@ class Capture:
         The video's (width, height).
     source : str, optional
         The video it came from.
+    face_mesh : (n_frames, n_mesh_points, 3) float32 ndarray, optional
+        Every point of the detector's face mesh in 3D, per frame, as the
+        detector gave it (not stabilised; see
+        :meth:`~imagehead.capture.detector.FaceTracker.mesh` for the axes);
+        NaN where no face was found. None when the capture has no 3D points
+        (another tracker, or a file).
     """
 
     times: np.ndarray
@@ -64,6 +74,7 @@ class Capture:
     fps: float
     size: tuple
     source: str | None = field(default=None, compare=False)
+    face_mesh: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         times = np.asarray(self.times, dtype=np.float64)
@@ -79,6 +90,12 @@ class Capture:
         object.__setattr__(self, "pose", pose)
         object.__setattr__(self, "names", names)
         object.__setattr__(self, "size", (int(self.size[0]), int(self.size[1])))
+        if self.face_mesh is not None:
+            mesh = np.asarray(self.face_mesh, dtype=np.float32)
+            if mesh.ndim != 3 or mesh.shape[0] != n or mesh.shape[2] != 3:
+                raise InputError(f"capture{self._where()}: face_mesh {mesh.shape} is not (n_frames={n}, "
+                                 "n_points, 3)")
+            object.__setattr__(self, "face_mesh", mesh)
 
     def _where(self):
         return f" of {self.source}" if self.source else ""

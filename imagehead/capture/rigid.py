@@ -40,6 +40,41 @@ def _umeyama(src, dst, w):
     return float(t[0]), float(t[1]), float(np.arctan2(rotation[1, 0], rotation[0, 0])), scale
 
 
+def tukey_fit(src, dst, solve, apply, *, minimum):
+    """Fit a transform by iteratively reweighted least squares with Tukey's biweight.
+
+    Parameters
+    ----------
+    src, dst : (n, d) ndarray
+        Corresponding points.
+    solve : callable
+        ``solve(src, dst, weights) -> fit``: the weighted least-squares fit.
+    apply : callable
+        ``apply(points, fit) -> points``.
+    minimum : int
+        The fewest points with weight that still determine a fit; below it
+        the last fit stands.
+
+    Returns
+    -------
+    fit
+        The residuals are scaled by their median absolute deviation, so a
+        point the detector misplaces gets no weight whatever its size.
+    """
+    fit = solve(src, dst, np.ones(len(src)))
+    for _ in range(_IRLS_STEPS):
+        residual = np.linalg.norm(apply(src, fit) - dst, axis=1)
+        spread = 1.4826 * np.median(residual)
+        if spread < 1e-9:
+            break
+        u = residual / (_TUKEY_C * spread)
+        w = np.where(u < 1, (1 - u ** 2) ** 2, 0.0)
+        if w.sum() < 1e-9 or np.count_nonzero(w) < minimum:
+            break
+        fit = solve(src, dst, w)
+    return fit
+
+
 def apply_similarity(points, pose):
     """Apply ``(tx, ty, rotation, scale)`` to points ``(..., 2)``: ``scale * R(rotation) @ p + t``."""
     tx, ty, angle, scale = pose
@@ -76,21 +111,9 @@ def fit_similarity(src, dst, *, robust=True):
     src, dst = src[ok], dst[ok]
     if len(src) < 2:
         raise InputError("a similarity needs at least two point pairs")
-    w = np.ones(len(src))
-    pose = _umeyama(src, dst, w)
     if not robust or len(src) < 4:
-        return pose
-    for _ in range(_IRLS_STEPS):
-        residual = np.linalg.norm(apply_similarity(src, pose) - dst, axis=1)
-        spread = 1.4826 * np.median(residual)
-        if spread < 1e-9:
-            break
-        u = residual / (_TUKEY_C * spread)
-        w = np.where(u < 1, (1 - u ** 2) ** 2, 0.0)
-        if w.sum() < 1e-9 or np.count_nonzero(w) < 2:
-            break
-        pose = _umeyama(src, dst, w)
-    return pose
+        return _umeyama(src, dst, np.ones(len(src)))
+    return tukey_fit(src, dst, _umeyama, apply_similarity, minimum=2)
 
 
 def stabilise(points, names, *, reference=None):

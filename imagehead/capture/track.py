@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .detector import NAMES, FaceTracker
+from .detector import N_MESH_POINTS, NAMES, FaceTracker, mesh_to_points
 from .kalman import smooth_points
 from .record import Capture
 from .rigid import stabilise
@@ -11,7 +11,7 @@ from .video import VideoReader
 __all__ = ["track_video"]
 
 
-def track_video(path, *, raw=False, progress=None):
+def track_video(path, *, raw=False, progress=None, face_mesh=False):
     """Track the landmarks of the face in a video.
 
     Every frame goes through the face-landmark detector
@@ -32,6 +32,12 @@ def track_video(path, *, raw=False, progress=None):
     progress : callable, optional
         ``progress(done, total)`` after each frame; `total` is the frame
         count the container announces (an estimate), reached only at the end.
+    face_mesh : bool
+        Keep the detector's whole 3D mesh of every frame as well
+        (:attr:`Capture.face_mesh <imagehead.capture.Capture>`, as detected:
+        3D stabilising is :mod:`imagehead.capture.mesh3d`'s), for a 3D head
+        of the person. 478 points a frame in float32: 5.7 kB a frame, 8.6 MB
+        a minute at 25 fps.
 
     Returns
     -------
@@ -48,13 +54,16 @@ def track_video(path, *, raw=False, progress=None):
     MissingDependencyError
         Without the ``imagehead[capture]`` extra (MediaPipe).
     """
-    detected = []
+    detected, meshes = [], []
     with VideoReader(path) as video:
         total = video.n_frames
         with FaceTracker() as tracker:
             for frame in video:
-                points = tracker(frame)
-                detected.append(np.full((len(NAMES), 2), np.nan) if points is None else points)
+                mesh = tracker.mesh(frame)
+                detected.append(np.full((len(NAMES), 2), np.nan) if mesh is None else mesh_to_points(mesh))
+                if face_mesh:
+                    meshes.append(np.full((N_MESH_POINTS, 3), np.nan, np.float32) if mesh is None
+                                  else mesh.astype(np.float32))
                 if progress is not None:
                     progress(min(len(detected), total - 1), total)
         fps, size = video.fps, video.size
@@ -64,10 +73,11 @@ def track_video(path, *, raw=False, progress=None):
     points = np.stack(detected) if detected else np.zeros((0, len(NAMES), 2))
     times = np.arange(n) / fps
     found = np.isfinite(points).all(axis=(1, 2)) if n else np.zeros(0, dtype=bool)
+    mesh = (np.stack(meshes) if meshes else np.zeros((0, N_MESH_POINTS, 3), np.float32)) if face_mesh else None
     if not found.any():
-        return Capture(times, points, NAMES, np.full((n, 4), np.nan), fps, size, source=str(path))
+        return Capture(times, points, NAMES, np.full((n, 4), np.nan), fps, size, source=str(path), face_mesh=mesh)
     stable, pose = stabilise(points, NAMES)
     if not raw:
         points = smooth_points(stable, fps)
         points[~found] = np.nan  # the smoother bridges gaps; where no face was seen, none is reported
-    return Capture(times, points, NAMES, pose, fps, size, source=str(path))
+    return Capture(times, points, NAMES, pose, fps, size, source=str(path), face_mesh=mesh)

@@ -19,19 +19,27 @@ from ._common import quiet, report, reports_errors
               help="A new directory for the set.")
 @click.option("--force", is_flag=True,
               help="Accept a transcript whose words cover less than half of a video's speech.")
+@click.option("--mesh/--no-mesh", default=True, show_default=True,
+              help="Also write DIR/face.glb, the person's 3D head with their own visemes as morph targets "
+              "(for say --mesh).")
+@click.option("--mesh-blink", is_flag=True,
+              help="Give DIR/face.glb a blink morph target too, when the videos show a blink (off: mesh "
+              "loaders that take viseme targets only refuse it).")
 @reports_errors
-def capture(videos, texts, timings, output, force):
+def capture(videos, texts, timings, output, force, mesh, mesh_blink):
     """Make a viseme set of the person in VIDEO... (one --text or --timings per video).
 
     Tracks the face, times the phones, chooses the frame that shows each
     viseme best, registers and crops them, and fits the person's own
     dominance functions. The tracked motion and its phones go in
-    DIR/motion/.
+    DIR/motion/, and the person's 3D head (their Face Mesh, their own
+    viseme shapes as its morph targets) in DIR/face.glb.
 
     \b
     Example:
       imagehead capture take1.mp4 take2.mp4 --text "bob bought a map" --text "hello world" -o me/
       imagehead say "nice to meet you" --visemes me/ -o hi.mp4
+      imagehead say "nice to meet you" --mesh me/face.glb -o hi3d.mp4
     """
     if texts and timings:
         raise click.UsageError("give --text or --timings for the videos, not both")
@@ -40,10 +48,11 @@ def capture(videos, texts, timings, output, force):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", CaptureWarning)
         made = build_visemes(videos, output, texts=list(texts) or None, timings=list(timings) or None,
-                             progress=progress, force=force)
+                             progress=progress, force=force, mesh=mesh, mesh_blink=mesh_blink)
     if not quiet():
         for warning in caught:
             click.echo(f"imagehead: warning: {warning.message}", err=True)
     chosen = ", ".join(f"{label} {time:.2f} s" for label, (_, _, time) in made.chosen.items())
+    head = f"; 3D head {made.mesh}" if made.mesh is not None else ""
     report(f"{len(made.chosen)} visemes captured ({chosen}); {len(made.filled)} filled; dominance fitted "
-           f"(rms {100 * made.fit_rms:.1f}% of the lip gap's range) -> {made.directory}")
+           f"(rms {100 * made.fit_rms:.1f}% of the lip gap's range){head} -> {made.directory}")
