@@ -24,8 +24,9 @@ VERTICES = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
 FACES = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
 TARGETS = np.zeros((2, 4, 3))
 TARGETS[1, 3] = [0, -0.5, 0]
-# Accessors write_glb makes for it: 0 POSITION, 1 COLOR_0, 2 indices, 3-4 targets, 5-6 animation.
-POSITION, COLOUR, INDICES, TARGET0, TARGET1, TIMES, WEIGHTS = range(7)
+# Accessors write_glb makes for it: 0 POSITION, 1 COLOR_0, 2 indices, 3-4 targets, 5-6 animation, then the
+# normals: 7 the base's, 8-9 the targets'.
+POSITION, COLOUR, INDICES, TARGET0, TARGET1, TIMES, WEIGHTS, NORMAL, NORMAL0, NORMAL1 = range(10)
 
 
 def split(data):
@@ -69,8 +70,9 @@ def test_the_small_head_and_the_sample_head_load(small):
     v = load_mesh_visemes(path)
     assert v.labels == ("rest", "open") and v.moving.tolist() == [3]
     assert np.allclose(v.geometry("open"), [[0, -0.5, 1]])
-    assert len(read_glb(sample_head_path())["targets"]) == 10
-    assert [a["type"] for a in doc["accessors"]] == ["VEC3", "VEC3", "SCALAR", "VEC3", "VEC3", "SCALAR", "SCALAR"]
+    assert len(read_glb(sample_head_path())["targets"]) == 11  # ten visemes and a blink
+    assert [a["type"] for a in doc["accessors"]] == ["VEC3", "VEC3", "SCALAR", "VEC3", "VEC3", "SCALAR", "SCALAR",
+                                                      "VEC3", "VEC3", "VEC3"]
 
 
 def set_in(doc, path, value):
@@ -104,9 +106,9 @@ JSON_CASES = [
     (("bufferViews", 0, "buffer"), 1, r"bufferView 0 refers to buffer 1; there are 1"),
     (("buffers", 0, "byteLength"), 10**7, r"buffer 0 declares 10000000 bytes, the binary chunk holds \d+"),
     (("buffers", 0, "uri"), "head.bin", r"buffer 0 is stored outside the file \('head.bin'\); export a self"),
-    (("accessors", POSITION, "bufferView"), 99, r"accessor 0 \(POSITION\) refers to bufferView 99; there are 7"),
-    ((*MESH0, "attributes", "POSITION"), 42, r"POSITION refers to accessor 42; there are 7"),
-    ((*MESH0, "attributes", "POSITION"), "0", r"POSITION refers to accessor \"0\"; there are 7"),
+    (("accessors", POSITION, "bufferView"), 99, r"accessor 0 \(POSITION\) refers to bufferView 99; there are 10"),
+    ((*MESH0, "attributes", "POSITION"), 42, r"POSITION refers to accessor 42; there are 10"),
+    ((*MESH0, "attributes", "POSITION"), "0", r"POSITION refers to accessor \"0\"; there are 10"),
     # Unknown or unsuitable component types and types.
     (("accessors", POSITION, "componentType"), 9999, r"accessor 0 \(POSITION\) has componentType 9999; known: "
                                                      r"5120 \(BYTE\), .*5126 \(FLOAT\)"),
@@ -185,7 +187,8 @@ def test_indices_outside_the_sample_head(tmp_path):
     indices = doc["meshes"][0]["primitives"][0]["indices"]
     struct.pack_into("<I", blob, view_bytes(doc, indices), 2**32 - 1)
     (tmp_path / "head.glb").write_bytes(pack(doc, blob))
-    with pytest.raises(InputError, match=r"index 4294967295 \(at position 0\) is out of range for 4802 vertices"):
+    n = len(read_glb(sample_head_path())["vertices"])
+    with pytest.raises(InputError, match=rf"index 4294967295 \(at position 0\) is out of range for {n} vertices"):
         load_mesh_visemes(tmp_path / "head.glb")
 
 
@@ -297,7 +300,7 @@ def test_strided_sparse_and_quantised_data_read_as_the_spec_says(small, tmp_path
     primitive["indices"] = INDICES
     struct.pack_into("<H", blob, start + 64, 7)
     (tmp_path / "sparse.glb").write_bytes(pack(doc, blob))
-    with pytest.raises(InputError, match=r"accessor 8 \(POSITION of morph target 1\): sparse index 7 is out of "
+    with pytest.raises(InputError, match=r"accessor 11 \(POSITION of morph target 1\): sparse index 7 is out of "
                                          r"range for 4 elements"):
         read_glb(tmp_path / "sparse.glb")
 

@@ -11,23 +11,32 @@ import imagehead
 from imagehead import InputError
 from imagehead.cli import main
 from imagehead.mesh import load_mesh_visemes, read_glb, sample_head_path, write_glb
-from imagehead.mesh.head import MOUTH_Y
+from imagehead.mesh.head import head_mesh
 
 
 def lip_pair(visemes):
     """Indices (into the moving vertices) of the mid upper-lip and lower-lip edge vertices."""
-    v = visemes.vertices[visemes.moving]
-    centre = np.abs(v[:, 0]) < 0.02
-    upper = np.argmin(np.where(centre & (v[:, 1] >= MOUTH_Y), np.abs(v[:, 1] - MOUTH_Y), np.inf))
-    lower = np.argmin(np.where(centre & (v[:, 1] < MOUTH_Y), np.abs(v[:, 1] - MOUTH_Y), np.inf))
-    return upper, lower
+    head = head_mesh()
+    rows = head.grid[list(head.lip_rows)]
+    middle = np.argmin(np.abs(head.vertices[rows[0], 0]) - (head.vertices[rows[0], 2] > 0))
+    place = {int(i): k for k, i in enumerate(visemes.moving)}
+    return place[int(rows[0, middle])], place[int(rows[1, middle])]
 
 
-def test_sample_head_is_a_closed_mesh_with_muscle_visemes():
-    head = trimesh.load(sample_head_path(), force="mesh", process=False)
-    assert head.is_watertight and head.is_winding_consistent and 2000 < len(head.faces) < 20000
+def test_sample_head_is_closed_parts_with_muscle_visemes():
+    data = read_glb(sample_head_path())
+    names = data["part_names"]
+    skin = np.isin(data["parts"], [names.index(n) for n in ("skin", "lips", "mouth")])
+    # The skin (with the mouth's cavity) is one closed surface; the teeth, tongue and eyeballs closed shells.
+    assert 10_000 < len(data["faces"]) < 60_000
+    for faces in (data["faces"][skin], data["faces"][~skin]):
+        part = trimesh.Trimesh(data["vertices"], faces, process=False)
+        assert part.is_watertight and part.is_winding_consistent and part.volume > 0
+    shells = trimesh.Trimesh(data["vertices"], data["faces"][~skin], process=False).split(only_watertight=False)
+    assert len(shells) == 5  # upper and lower teeth, tongue, two eyeballs
     v = load_mesh_visemes()
     assert v.labels[0] == "rest" and len(v.labels) == 10 and 100 < len(v.moving) < len(v.vertices)
+    assert v.blink is not None and "blink" not in v.labels
     upper, lower = lip_pair(v)
     gap = {label: np.linalg.norm(v.geometry(label)[upper] - v.geometry(label)[lower]) for label in v.labels}
     assert gap["bilabial"] < 0.005 and gap["rest"] < 0.005  # the lips touch
@@ -57,19 +66,22 @@ def test_glb_carries_the_track_as_morph_weight_animation(tmp_path, spoken):
     out = tmp_path / "bob.glb"
     summary = imagehead.synthesize(spoken, out, mesh="sample")
     assert (tmp_path / "bob.wav").is_file()
-    scene = trimesh.load(out, force="mesh", process=False)  # plain glTF readers see the mesh
+    scene = trimesh.load(out, force="mesh", process=False)  # plain glTF readers see the mesh, a primitive a part
     data = read_glb(out)
-    assert len(scene.vertices) == len(data["vertices"])
+    assert len(scene.faces) == len(data["faces"]) and len(data["part_names"]) == 6
+    assert data["normals"] is not None and np.allclose(np.linalg.norm(data["normals"], axis=1), 1, atol=1e-5)
     times, weights = data["animation"]
+    weights = weights[:, :-1]  # the blink's weight is the eyes' closure (tests/test_mesh_life.py)
     track = imagehead.animate(spoken, load_mesh_visemes(), fps=25)
     assert len(times) == summary.frames == len(track)
     assert np.allclose(times, track.times, atol=1e-6)
     assert np.allclose(weights, track.params, atol=1e-3 * np.abs(track.params).max())
-    assert data["target_names"] == [f"pc{j + 1}" for j in range(weights.shape[1])]
+    # The shape components, and the blink (eyes shut) last.
+    assert data["target_names"] == [*(f"pc{j + 1}" for j in range(weights.shape[1])), "blink"]
     # base + sum of weight * target reproduces the track's geometry.
     v = load_mesh_visemes()
     frame = 5
-    rebuilt = data["vertices"] + np.tensordot(weights[frame], data["targets"], axes=1)
+    rebuilt = data["vertices"] + np.tensordot(weights[frame], data["targets"][:-1], axes=1)
     assert np.allclose(rebuilt[v.moving], track.geometry(frame), atol=1e-4)
 
 

@@ -77,14 +77,25 @@ def test_still_frames_are_those_of_a_track_without_life(rendered, utterance, tmp
     mine = sorted(tmp_path.glob("f_*.png"))
     assert len(mine) == len(still_paths)
     assert all(a.read_bytes() == b.read_bytes() for a, b in zip(mine, still_paths, strict=True))
-    # No head motion (blinks and brows do not show on a mesh): the same frames again.
+    # No head motion: the same frames again wherever the eyes are open (brows do not show on a mesh).
     imagehead.synthesize(utterance, tmp_path / "h0", mesh="sample", size=SIZE, head_motion=0)
-    assert [p.read_bytes() for p in sorted((tmp_path / "h0").glob("*.png"))] == [p.read_bytes() for p in mine]
+    imagehead.synthesize(utterance, tmp_path / "h0.json", mesh="sample", head_motion=0)
+    eyes = np.array([f["eyes"] for f in json.loads((tmp_path / "h0.json").read_text())["frames"]])
+    calm = sorted((tmp_path / "h0").glob("*.png"))
+    assert len(calm) == len(mine) == len(eyes)
+    assert all(a.read_bytes() == b.read_bytes() for a, b, e in zip(calm, mine, eyes, strict=True) if e == 1.0)
 
 
-def test_mesh_renderer_does_not_blink():
+def test_mesh_renderer_blinks_with_the_heads_blink_target(tmp_path):
     face = load_mesh_visemes()
-    assert MeshRenderer(face, imagehead.shape_model(face)).blinks is False
+    assert MeshRenderer(face, imagehead.shape_model(face)).blinks is True
+    # A head without one does not.
+    data = read_glb(face.root)
+    keep = [i for i, n in enumerate(data["target_names"]) if n != "blink"]
+    write_glb(tmp_path / "open.glb", data["vertices"], data["faces"], targets=data["targets"][keep],
+              target_names=[data["target_names"][i] for i in keep])
+    plain = load_mesh_visemes(tmp_path / "open.glb")
+    assert plain.blink is None and MeshRenderer(plain, imagehead.shape_model(plain)).blinks is False
 
 
 def accessor_values(gltf, index):
@@ -170,23 +181,36 @@ def test_still_glb_has_no_rotation_and_is_todays(utterance, tmp_path):
     track = imagehead.animate(utterance, face, fps=25.0, model=model)
     imagehead.render_track(track, tmp_path / "plain.glb", utterance=utterance, face=face,
                            renderer=MeshRenderer(face, model))
-    gltf = pygltflib.GLTF2().load(str(tmp_path / "still.glb"))
-    assert [c.target.path for c in gltf.animations[0].channels] == ["weights"]
-    assert len(gltf.nodes) == 1 and not gltf.nodes[0].translation
-    data = (tmp_path / "still.glb").read_bytes()
-    assert data == (tmp_path / "calm.glb").read_bytes() == (tmp_path / "plain.glb").read_bytes()
+    for name in ("still", "calm"):
+        gltf = pygltflib.GLTF2().load(str(tmp_path / f"{name}.glb"))
+        assert [c.target.path for c in gltf.animations[0].channels] == ["weights"]
+        assert len(gltf.nodes) == 1 and not gltf.nodes[0].translation
+    assert (tmp_path / "still.glb").read_bytes() == (tmp_path / "plain.glb").read_bytes()
+    # Without head motion the eyes still blink: the blink weight (last) moves, the speech weights are the still's.
+    _, still = read_glb(tmp_path / "still.glb")["animation"]
+    _, calm = read_glb(tmp_path / "calm.glb")["animation"]
+    imagehead.synthesize(utterance, tmp_path / "calm.json", mesh="sample", head_motion=0)
+    eyes = np.array([f["eyes"] for f in json.loads((tmp_path / "calm.json").read_text())["frames"]])
+    assert np.array_equal(still[:, :-1], calm[:, :-1]) and not still[:, -1].any()
+    assert np.allclose(calm[:, -1], 1 - eyes, atol=1e-3)
 
 
-def test_cli_notes_that_the_mesh_does_not_blink(tmp_path):
+def test_cli_notes_only_a_mesh_that_does_not_blink(tmp_path):
     from click.testing import CliRunner
 
     from imagehead.cli import main
 
     result = CliRunner().invoke(main, ["say", "bob", "--mesh", "sample", "-o", str(tmp_path / "b.glb")])
     assert result.exit_code == 0, result.output
+    assert "blink" not in result.output  # the sample head blinks
+    face = load_mesh_visemes()
+    data = read_glb(face.root)
+    keep = [i for i, n in enumerate(data["target_names"]) if n != "blink"]
+    write_glb(tmp_path / "open.glb", data["vertices"], data["faces"], targets=data["targets"][keep],
+              target_names=[data["target_names"][i] for i in keep])
+    result = CliRunner().invoke(main, ["say", "bob", "--mesh", str(tmp_path / "open.glb"), "-o", str(tmp_path / "o.glb")])
+    assert result.exit_code == 0, result.output
     assert "note:" in result.output and "blink" in result.output  # the wording is the pipeline's
-    result = CliRunner().invoke(main, ["say", "bob", "--mesh", "sample", "--still", "-o", str(tmp_path / "s.glb")])
-    assert result.exit_code == 0 and "blink" not in result.output
 
 
 @pytest.fixture(scope="module")

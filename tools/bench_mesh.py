@@ -2,68 +2,79 @@
 
     python tools/bench_mesh.py
 
-Frames per second of rendering the sample head at 512x512 with the painter's
-rasteriser, against a per-pixel NumPy z-buffer of the same mesh (the
-alternative a pure-Python project would write), and the GLB export time.
+Frames per second of rendering the sample head at 512x512 with the z-buffer
+and per-pixel shading (imagehead.mesh.raster), best of three passes over
+its visemes (the machine may be shared): through MeshRenderer, as the 3D
+mode renders (normals recomputed only where the mesh moves; the figure
+issue 19 asks to keep at or above 22 frames/s), and render_mesh alone on
+the same meshes (every normal computed each frame); the painter's rasteriser it
+replaced (flat colour per triangle, OpenCV fills sorted by depth, 2x
+supersampled) on the same mesh for comparison, whose figure on the earlier
+9600-triangle head was 22.6 ms a frame (44 frames/s); and the GLB export time.
 """
 
 import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import imagehead  # noqa: E402
-from imagehead.mesh import Camera, load_mesh_visemes, render_mesh  # noqa: E402
+from imagehead.mesh import Camera, MeshRenderer, load_mesh_visemes, render_mesh  # noqa: E402
+from imagehead.mesh.raster import vertex_normals  # noqa: E402
 
 
-def zbuffer(vertices, faces, colours, camera):
-    """A straightforward vectorised z-buffer: per triangle, barycentric tests over its bounding box."""
+def painter(vertices, faces, colours, camera):
+    """The earlier renderer: per-vertex Lambert averaged per face, sorted far to near, filled by OpenCV at 2x."""
+    s = 2
+    canvas = np.empty((camera.height * s, camera.width * s, 3), np.uint8)
+    canvas[:] = 200
     xy, depth = camera.project(vertices)
-    image = np.zeros((camera.height, camera.width, 3))
-    z = np.full((camera.height, camera.width), np.inf)
-    for face in faces:
-        p = xy[face]
-        x0, y0 = np.floor(p.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(p.max(axis=0)).astype(int)
-        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, camera.width - 1), min(y1, camera.height - 1)
-        if x1 < x0 or y1 < y0:
-            continue
-        gx, gy = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
-        (ax, ay), (bx, by), (cx, cy) = p
-        det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
-        if abs(det) < 1e-12:
-            continue
-        w0 = ((by - cy) * (gx - cx) + (cx - bx) * (gy - cy)) / det
-        w1 = ((cy - ay) * (gx - cx) + (ax - cx) * (gy - cy)) / det
-        w2 = 1 - w0 - w1
-        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        d = w0 * depth[face[0]] + w1 * depth[face[1]] + w2 * depth[face[2]]
-        region = z[y0:y1 + 1, x0:x1 + 1]
-        closer = inside & (d < region)
-        region[closer] = d[closer]
-        image[y0:y1 + 1, x0:x1 + 1][closer] = colours[face].mean(axis=0)
-    return image
+    tri = xy[faces] * s
+    area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
+            - (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1]))
+    light = np.array([-0.4, 0.5, 0.75]) / np.linalg.norm([-0.4, 0.5, 0.75])
+    shade = 0.35 + 0.65 * np.clip(vertex_normals(vertices, faces) @ light, 0, 1)
+    rgb = np.round(np.clip((colours * shade[:, None])[faces].mean(axis=1), 0, 1) * 255).astype(int)
+    visible = np.flatnonzero(area < 0)
+    order = visible[np.argsort(-depth[faces].mean(axis=1)[visible], kind="stable")]
+    fixed = np.round(tri * 16).astype(np.int32)
+    for k in order:
+        cv2.fillConvexPoly(canvas, fixed[k], rgb[k].tolist(), lineType=cv2.LINE_AA, shift=4)
+    return cv2.resize(canvas, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+
+
+def best_of(render, frames, passes=3):
+    """Seconds a frame, the best of `passes` passes over `frames` (after one warm-up frame)."""
+    render(frames[0])
+    times = []
+    for _ in range(passes):
+        start = time.perf_counter()
+        for vertices in frames:
+            render(vertices)
+        times.append((time.perf_counter() - start) / len(frames))
+    return min(times)
 
 
 def main():
     v = load_mesh_visemes()
-    colours = v.colours
     camera = Camera(512, 512)
+    renderer = MeshRenderer(v, imagehead.shape_model(v))
     frames = [v.full(v.geometry(label)) for label in v.labels]
-    render_mesh(frames[0], v.faces, colours, camera)
-    start = time.perf_counter()
-    for vertices in frames * 3:
-        render_mesh(vertices, v.faces, colours, camera)
-    painter = (time.perf_counter() - start) / (3 * len(frames))
-    print(f"painter's rasteriser (OpenCV fills, 2x supersampled): {1000 * painter:.1f} ms a frame = "
-          f"{1 / painter:.0f} frames/s at 512x512 for {len(v.faces)} triangles")
-    start = time.perf_counter()
-    zbuffer(frames[-1], v.faces, colours, camera)
-    print(f"per-triangle NumPy z-buffer, same mesh: {time.perf_counter() - start:.2f} s a frame")
+    shaded = best_of(renderer.render, frames)
+    print(f"z-buffer, per-pixel Phong, edges 2x2 anti-aliased (MeshRenderer): {1000 * shaded:.1f} ms a frame = "
+          f"{1 / shaded:.0f} frames/s at 512x512 for {len(v.faces)} triangles ({len(v.vertices)} vertices)")
+    alone = best_of(lambda x: render_mesh(x, v.faces, v.colours, camera, materials=renderer.materials,
+                                          parts=renderer.parts, outer=renderer.outer), frames)
+    print(f"the same with render_mesh alone (all normals every frame): {1000 * alone:.1f} ms a frame = "
+          f"{1 / alone:.0f} frames/s")
+    flat = best_of(lambda x: painter(x, v.faces, v.colours, camera), frames, passes=1)
+    print(f"the painter's rasteriser it replaced, same mesh: {1000 * flat:.1f} ms a frame = {1 / flat:.0f} frames/s "
+          "(on the earlier 9600-triangle head: 22.6 ms = 44 frames/s)")
     u = imagehead.utterance_from_text("The quick brown fox jumps over the lazy dog.")
     start = time.perf_counter()
     summary = imagehead.synthesize(u, "/tmp/bench_head.glb", mesh="sample")

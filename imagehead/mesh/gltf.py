@@ -19,6 +19,7 @@ import numpy as np
 
 from .._io import atomic_path
 from ..errors import InputError
+from ._geometry import vertex_normals
 
 __all__ = ["write_glb", "read_glb", "MAX_VERTICES", "MAX_FACES", "MAX_TARGETS", "MAX_KEYFRAMES",
            "MAX_VALUES"]
@@ -48,10 +49,12 @@ _UNDECODABLE = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_me
 
 _FLOAT, _UINT32 = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+# Roughness of each named part's material (metal-free PBR; the vertex colours are the base colour).
+_ROUGHNESS = {"skin": 0.7, "lips": 0.45, "mouth": 0.8, "teeth": 0.3, "tongue": 0.5, "eyes": 0.12}
 
 
 def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names=None, animation=None, weights=None,
-              head_motion=None):
+              head_motion=None, normals=None, target_normals=None, parts=None, part_names=None):
     """Write a triangle mesh with morph targets (and optionally their weights and its rotation over time) as GLB.
 
     The result reads back with :func:`read_glb`. The mesh is node 0,
@@ -80,18 +83,34 @@ def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names
         The head's rotation about `pivot` at each of `animation`'s times,
         as unit quaternions ``[x, y, z, w]``; animated LINEAR (spherical
         interpolation) like the weights, on the ``neck`` node.
+    normals : (n, 3) float ndarray, optional
+        Vertex normals (NORMAL); default area-weighted from the triangles
+        (:func:`~imagehead.mesh._geometry.vertex_normals`). Written unit length.
+    target_normals : (k, n, 3) float ndarray, optional
+        Each morph target's normal displacements; default the change of the
+        default normals from the base mesh to the base plus the target.
+    parts : (m,) int ndarray, optional
+        Which part each triangle belongs to: one primitive per part, each
+        with its material (named by `part_names`), all sharing the
+        vertices and the morph targets. Default: one primitive, no material.
+    part_names : list of str, optional
+        A name per part index (``skin``, ``lips``, ``teeth``, ``eyes`` ...,
+        which get the roughness of their kind; others a middling one).
 
     Raises
     ------
     InputError
         For arrays of the wrong shape, NaN or infinite values, faces that
-        index no vertex, names that do not match the targets one to one, or
-        `head_motion` without `animation` or with a rotation per key that is
-        not one unit quaternion.
+        index no vertex, names that do not match the targets one to one,
+        parts that do not give each triangle a named part, or `head_motion`
+        without `animation` or with a rotation per key that is not one unit
+        quaternion.
     """
     import pygltflib as g
 
     vertices, faces = _checked_mesh(vertices, faces, colours, targets, target_names)
+    groups = _checked_parts(parts, part_names, len(faces))
+    normals, target_normals = _normals(vertices, faces, normals, target_normals, targets)
     chunks, views, accessors = [], [], []
 
     def add(array, component, kind, target=None, bounds=False):
@@ -111,12 +130,10 @@ def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names
     attributes = g.Attributes(POSITION=add(vertices, _FLOAT, "VEC3", _ARRAY_BUFFER, bounds=True))
     if colours is not None:
         attributes.COLOR_0 = add(np.asarray(colours, dtype=np.float32), _FLOAT, "VEC3", _ARRAY_BUFFER)
-    indices = add(faces.reshape(-1), _UINT32, "SCALAR", _ELEMENT_ARRAY_BUFFER)
-    primitive = g.Primitive(attributes=attributes, indices=indices, mode=4)
+    indices = [add(faces[rows].reshape(-1), _UINT32, "SCALAR", _ELEMENT_ARRAY_BUFFER) for _, rows in groups]
     targets = [] if targets is None else np.asarray(targets, dtype=np.float32)
-    if len(targets):
-        primitive.targets = [g.Attributes(POSITION=add(t, _FLOAT, "VEC3", _ARRAY_BUFFER, bounds=True)) for t in targets]
-    mesh = g.Mesh(primitives=[primitive])
+    target_attributes = [g.Attributes(POSITION=add(t, _FLOAT, "VEC3", _ARRAY_BUFFER, bounds=True)) for t in targets]
+    mesh = g.Mesh(primitives=[])
     if len(targets):
         mesh.weights = [float(w) for w in (np.zeros(len(targets)) if weights is None else weights)]
         mesh.extras = {"targetNames": list(target_names or [f"target{i}" for i in range(len(targets))])}
@@ -145,12 +162,57 @@ def write_glb(path, vertices, faces, *, colours=None, targets=None, target_names
                                                interpolation="LINEAR"))
             channels.append(g.AnimationChannel(sampler=1, target=g.AnimationChannelTarget(node=1, path="rotation")))
         gltf.animations = [g.Animation(name="speech", samplers=samplers, channels=channels)]
+    # Normals last, after the accessors older files had, so those keep their numbers.
+    attributes.NORMAL = add(normals, _FLOAT, "VEC3", _ARRAY_BUFFER)
+    for target, delta in zip(target_attributes, target_normals, strict=True):
+        target.NORMAL = add(delta, _FLOAT, "VEC3", _ARRAY_BUFFER)
+    for index, (name, _) in zip(indices, groups, strict=True):
+        primitive = g.Primitive(attributes=attributes, indices=index, mode=4)
+        if target_attributes:
+            primitive.targets = target_attributes
+        if name is not None:
+            primitive.material = len(gltf.materials)
+            gltf.materials.append(g.Material(name=name, pbrMetallicRoughness=g.PbrMetallicRoughness(
+                baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=_ROUGHNESS.get(name, 0.6))))
+        mesh.primitives.append(primitive)
     blob = b"".join(chunks)
     gltf.buffers = [g.Buffer(byteLength=len(blob))]
     gltf.bufferViews, gltf.accessors = views, accessors
     gltf.set_binary_blob(blob)
     with atomic_path(path) as tmp:
         gltf.save_binary(str(tmp))
+
+
+def _checked_parts(parts, part_names, m):
+    """Check write_glb's `parts`; return [(material name or None, rows of faces)] in part order."""
+    if parts is None:
+        return [(None, slice(None))]
+    parts = np.asarray(parts)
+    names = list(part_names or [])
+    if parts.shape != (m,) or parts.dtype.kind not in "iu":
+        raise InputError(f"parts have shape {parts.shape} ({parts.dtype}), expected ({m},) integers: one per face")
+    if parts.min() < 0 or parts.max() >= len(names):
+        raise InputError(f"parts number {parts.min()} to {parts.max()}; there are {len(names)} part names")
+    return [(str(names[p]), np.flatnonzero(parts == p)) for p in np.unique(parts)]
+
+
+def _normals(vertices, faces, normals, target_normals, targets):
+    """Return unit vertex normals (n, 3) and the targets' normal displacements (k, n, 3), float32."""
+    base = vertex_normals(vertices, faces) if normals is None else np.asarray(normals, dtype=np.float64)
+    if base.shape != vertices.shape or not np.isfinite(base).all():
+        raise InputError(f"normals have shape {base.shape}, expected {vertices.shape}, all finite")
+    length = np.linalg.norm(base, axis=1, keepdims=True)
+    base = np.where(length > 0, base / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
+    k = 0 if targets is None else len(targets)
+    if target_normals is None:
+        moved = [vertex_normals(vertices.astype(np.float64) + t, faces) - base
+                 for t in np.asarray(targets if k else [])]
+        target_normals = np.array(moved).reshape(k, *vertices.shape)
+    target_normals = np.asarray(target_normals, dtype=np.float64)
+    if target_normals.shape != (k, *vertices.shape) or not np.isfinite(target_normals).all():
+        raise InputError(f"target_normals have shape {target_normals.shape}, expected ({k}, *{vertices.shape}), "
+                         "all finite")
+    return base.astype(np.float32), target_normals.astype(np.float32)
 
 
 def _checked_motion(head_motion, animation):
@@ -218,8 +280,12 @@ def read_glb(path):
     -------
     data : dict
         ``vertices`` (n, 3), ``faces`` (m, 3), ``colours`` (n, 3) or None,
-        ``targets`` (k, n, 3), ``target_names`` (k,), ``animation``
-        (times (f,), weights (f, k)) or None.
+        ``normals`` (n, 3) or None, ``targets`` (k, n, 3), ``target_names``
+        (k,), ``animation`` (times (f,), weights (f, k)) or None, ``parts``
+        (m,) and ``part_names``: the first primitive's triangles, then
+        those of every later primitive over the same vertices (a mesh split
+        by material), each triangle's primitive in ``parts`` and each
+        primitive's material name (None without one) in ``part_names``.
 
     Raises
     ------
@@ -256,6 +322,20 @@ def read_glb(path):
         if len(colours) != n:
             glb.fail(f"COLOR_0 has {len(colours)} colours, the mesh {n} vertices")
 
+    parts, part_names = np.zeros(len(faces), np.int64), [glb.material_name(primitive)]
+    # Further primitives over the same vertices (one per material): their triangles join the mesh.
+    for p in range(1, len(primitives)):
+        other = glb.item_of(primitives, p, "primitive", "mesh 0")
+        shared = glb.field(other, "attributes", dict, f"primitive {p} of mesh 0").get("POSITION")
+        if shared != attributes["POSITION"] or glb.integer(other, "mode", f"primitive {p} of mesh 0", default=4) != 4:
+            continue
+        more = glb.faces(other, n)
+        faces = np.concatenate([faces, more])
+        parts = np.concatenate([parts, np.full(len(more), len(part_names))])
+        part_names.append(glb.material_name(other))
+    if len(faces) > MAX_FACES:
+        glb.fail(f"{len(faces):,} triangles, more than the {MAX_FACES:,} imagehead reads (MAX_FACES)")
+
     targets = glb.field(primitive, "targets", list, "primitive 0 of mesh 0", default=[])
     if len(targets) > MAX_TARGETS:
         glb.fail(f"{len(targets)} morph targets, more than the {MAX_TARGETS} imagehead reads (MAX_TARGETS)")
@@ -269,9 +349,16 @@ def read_glb(path):
         if len(displacement) != n:
             glb.fail(f"morph target {i} has {len(displacement)} vertices, the mesh {n}")
         displacements[i] = displacement
+    normals = None
+    if "NORMAL" in attributes:
+        normals = glb.accessor(attributes["NORMAL"], "NORMAL", ("VEC3",), limit=MAX_VERTICES,
+                               limit_name="MAX_VERTICES")
+        if len(normals) != n:
+            glb.fail(f"NORMAL has {len(normals)} normals, the mesh {n} vertices")
 
-    return {"vertices": vertices, "faces": faces, "colours": colours, "targets": displacements,
-            "target_names": glb.target_names(mesh, len(targets)), "animation": glb.animation()}
+    return {"vertices": vertices, "faces": faces, "colours": colours, "normals": normals, "targets": displacements,
+            "target_names": glb.target_names(mesh, len(targets)), "animation": glb.animation(),
+            "parts": parts, "part_names": part_names}
 
 
 class _Glb:
@@ -499,6 +586,15 @@ class _Glb:
         if len(bad):
             self.fail(f"index {int(flat[bad[0]])} (at position {int(bad[0])}) is out of range for {n} vertices")
         return flat.reshape(-1, 3)
+
+    def material_name(self, primitive):
+        """Return the name of `primitive`'s material, ``material<i>`` if it has none, or None with no material."""
+        if "material" not in primitive:
+            return None
+        materials = self.field(self.doc, "materials", list, "the file", default=[])
+        material = self.item_of(materials, primitive["material"], "material", "a primitive")
+        name = material.get("name")
+        return name if isinstance(name, str) else f"material{primitive['material']}"
 
     def target_names(self, mesh, k):
         """Return the mesh's ``extras.targetNames`` if there is one per target, else target0, target1 ..."""

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..visemes.maps import MAPS, VISEME_SETS, phone_to_viseme_map
+from ..visemes.template import NON_SPEECH
 from .gltf import read_glb
 
 __all__ = ["MeshVisemes", "load_mesh_visemes", "sample_head_path", "MOVE_EPS"]
@@ -41,6 +42,15 @@ class MeshVisemes:
     phone_map : dict
     rest : str
     map_name : str
+    parts : (m,) int ndarray or None
+        Each triangle's part (the GLB primitive it came from), indexing
+        `part_names`.
+    part_names : tuple of str or None
+        Each part's material name (``skin``, ``lips``, ``teeth``, ``eyes`` ...).
+    blink : (n, 3) ndarray or None
+        The ``blink`` morph target's displacements (the eyes shut), a
+        non-speech target: not among `labels` and `points`, so the shape
+        model and the engines never see it.
     """
 
     root: Path
@@ -55,6 +65,9 @@ class MeshVisemes:
     map_name: str
     dominance: dict = field(default_factory=dict)
     ranges: dict = field(default_factory=dict)
+    parts: np.ndarray | None = None
+    part_names: tuple = ()
+    blink: np.ndarray | None = None
 
     def index(self, label):
         """Return the position of viseme `label`."""
@@ -87,7 +100,10 @@ def load_mesh_visemes(path=None):
     """Load a mesh whose morph targets are visemes.
 
     Targets are named by viseme: the default set's labels (rest, bilabial,
-    ...) or the Oculus names (viseme_sil, viseme_PP, ...).
+    ...) or the Oculus names (viseme_sil, viseme_PP, ...). A target named
+    ``blink`` (eyes shut; :data:`~imagehead.visemes.template.NON_SPEECH`)
+    is kept apart, in :attr:`MeshVisemes.blink`: it is no viseme and does
+    not count towards the vertices that move.
 
     Parameters
     ----------
@@ -104,7 +120,11 @@ def load_mesh_visemes(path=None):
     """
     path = Path(path) if path is not None and str(path) != "sample" else sample_head_path()
     data = read_glb(path)
-    names = data["target_names"]
+    speech = [i for i, n in enumerate(data["target_names"]) if n not in NON_SPEECH]
+    names = [data["target_names"][i] for i in speech]
+    if data["target_names"].count("blink") > 1:
+        raise InputError(f"{str(path)!r}: morph targets named ['blink'] more than once; name each viseme once")
+    blink = (data["targets"][data["target_names"].index("blink")] if "blink" in data["target_names"] else None)
     if not names:
         raise InputError(f"{str(path)!r} has no morph targets: give it one per viseme, named by viseme")
     if all(n.startswith("viseme_") for n in names):
@@ -121,12 +141,15 @@ def load_mesh_visemes(path=None):
     rest = MAPS[map_name]["sil"]
     if rest not in labels:
         raise InputError(f"{str(path)!r}: no morph target for the rest pose {rest!r}")
-    displacement = data["targets"]
+    displacement = data["targets"][speech]
     moved = np.linalg.norm(displacement, axis=2).max(axis=0) > MOVE_EPS
     moving = np.nonzero(moved)[0]
     if len(moving) == 0:
         raise InputError(f"{str(path)!r}: no vertex moves in any viseme (no mouth region to animate)")
     points = data["vertices"][None, moving] + displacement[:, moving]
+    if blink is not None and not np.abs(blink).any():
+        blink = None  # a blink that shuts nothing
     return MeshVisemes(root=path, vertices=data["vertices"], faces=data["faces"], colours=data["colours"],
                        labels=labels, points=points, moving=moving, phone_map=phone_to_viseme_map(map_name),
-                       rest=rest, map_name=map_name)
+                       rest=rest, map_name=map_name, parts=data["parts"],
+                       part_names=tuple(data["part_names"]), blink=blink)

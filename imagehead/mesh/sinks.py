@@ -18,7 +18,10 @@ MESH_SUFFIXES = (".obj", ".ply")
 class GlbSink:
     """The mesh with one morph target per shape component and an animation of their weights (the track).
 
-    A lively track whose head moves (:attr:`Track.life <imagehead.Track>`)
+    A head with a ``blink`` target keeps it, last, named ``blink``, its
+    weight each frame's eye closure (1 - :attr:`Life.eyes
+    <imagehead.liveliness.Life>`; 0 throughout for a still track). A lively
+    track whose head moves (:attr:`Track.life <imagehead.Track>`)
     also animates the head's rotation about the top of its neck, key for
     key with the weights, by the same rotations about the same pivot that
     the rendered frames turn it by (:mod:`imagehead.mesh._pose`). The audio, when
@@ -49,9 +52,19 @@ class GlbSink:
         # A head that never moves writes no rotation at all: the file is the still face's, byte for byte.
         motion = None if life is None or not life.head.any() else (head_pivot(face.vertices),
                                                                   pose_quaternions(life.head))
-        write_glb(glb, base, face.faces, colours=face.colours, targets=components,
-                  target_names=[f"pc{j + 1}" for j in range(model.n_components)],
-                  animation=(track.times, track.params), head_motion=motion)
+        names = [f"pc{j + 1}" for j in range(model.n_components)]
+        weights = track.params
+        blink = getattr(face, "blink", None)
+        if blink is not None:
+            components = np.concatenate([components, blink[None]])
+            names.append("blink")
+            shut = np.zeros(len(track)) if life is None else 1.0 - np.asarray(life.eyes, dtype=np.float64)
+            weights = np.column_stack([weights, shut])
+        parts = getattr(face, "parts", None)
+        part_names = [name or f"part{k}" for k, name in enumerate(getattr(face, "part_names", ()))]
+        write_glb(glb, base, face.faces, colours=face.colours, targets=components, target_names=names,
+                  animation=(track.times, weights), head_motion=motion,
+                  parts=parts if parts is not None and len(part_names) > 1 else None, part_names=part_names)
 
     def __exit__(self, kind, value, traceback):
         return self._stack.__exit__(kind, value, traceback)
