@@ -35,6 +35,7 @@ above the speaker's median, in voiced, loud stretches), or without audio
 from the primary-stressed vowels.
 """
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,13 +152,26 @@ def eye_openness(times, blinks):
     return open_
 
 
-def pitch_track(audio, sr, *, hop=0.01, window=0.04, fmin=70.0, fmax=400.0, threshold=0.15):
+_PITCH_BLOCK = 1000
+"""Windows whose pitch is found at once (about 14 MB of FFTs at 22 kHz)."""
+_FFT_THREADS = min(2, os.cpu_count() or 1)
+
+
+def pitch_track(audio, sr, *, hop=0.01, window=0.04, fmin=70.0, fmax=400.0, threshold=0.15, floor_db=None):
     """F0 (Hz, NaN where unvoiced) and RMS energy every `hop` seconds, by YIN (de Cheveigné & Kawahara 2002).
 
     Written here because no library among imagehead's dependencies tracks
     pitch (librosa's pyin would bring numba and audioread for this one use),
     and YIN is short: the cumulative-mean-normalised difference function of
-    each window, its first dip under `threshold`, refined by a parabola.
+    each window, its first dip under `threshold` (followed to the dip's
+    bottom), refined by a parabola.
+
+    Parameters
+    ----------
+    floor_db : float, optional
+        Windows quieter than the loudest by more than this get no pitch
+        (NaN), and cost nothing: what a caller that reads only the loud ones
+        need not pay for.
 
     Returns
     -------
@@ -170,30 +184,56 @@ def pitch_track(audio, sr, *, hop=0.01, window=0.04, fmin=70.0, fmax=400.0, thre
     lo, hi = int(sr / fmax), min(int(sr / fmin), size - 1)
     starts = np.arange(0, max(len(x) - size, 0) + 1, step)
     f0, energy = np.full(len(starts), np.nan), np.zeros(len(starts))
-    for n, a in enumerate(starts):
-        frame = x[a:a + size]
-        energy[n] = np.sqrt(np.mean(frame ** 2)) if len(frame) else 0.0
-        if len(frame) < size or energy[n] == 0:
-            continue
-        spectrum = np.fft.rfft(frame, 2 * size)
-        auto = np.fft.irfft(spectrum * np.conj(spectrum))[:size]
-        power = np.cumsum(frame ** 2)
+    if len(x) < size:  # one window, shorter than a window: its energy, no pitch
+        energy[0] = np.sqrt(np.mean(x ** 2)) if len(x) else 0.0
+        return (starts + size / 2) / sr, f0, energy
+    # scipy's FFT, imported here (50 ms, only when there is audio): four times numpy's on these
+    # windows, and its threads share a block's windows out over the cores.
+    import scipy.fft
+
+    windows = np.lib.stride_tricks.sliding_window_view(x, size)[::step]
+    squares = np.concatenate([[0.0], np.cumsum(x * x)])
+    energy = np.sqrt(np.maximum(squares[starts + size] - squares[starts], 0.0) / size)
+    wanted = np.flatnonzero(energy > 0)
+    if floor_db is not None and len(wanted):
+        wanted = wanted[energy[wanted] >= energy.max() * 10 ** (-floor_db / 20)]
+    taus = np.arange(1, hi + 1)
+    # The autocorrelation up to lag hi only: an FFT of size + hi points keeps those lags clear of the
+    # circular wrap (a full 2 * size would compute lags never read).
+    n_fft = scipy.fft.next_fast_len(size + hi + 1, real=True)
+    # A block of windows at once (the FFTs batched), a bounded block so that an hour of audio needs no
+    # more memory than a minute.
+    for first in range(0, len(wanted), _PITCH_BLOCK):
+        rows = wanted[first:first + _PITCH_BLOCK]
+        block = windows[rows]
+        # The autocorrelation in single precision (twice as fast; its error, a ten-millionth of the
+        # window's energy, is far below the dips YIN looks for).
+        spectrum = scipy.fft.rfft(block.astype(np.float32), n_fft, axis=1, workers=_FFT_THREADS)
+        auto = scipy.fft.irfft(spectrum.real ** 2 + spectrum.imag ** 2, n_fft, axis=1,
+                               workers=_FFT_THREADS).astype(np.float64)
+        power = np.cumsum(block ** 2, axis=1)
         # d(tau) = sum x_j^2 + sum x_{j+tau}^2 - 2 r(tau), over the window's overlap.
-        taus = np.arange(1, hi + 1)
-        d = power[size - 1 - taus] + (power[size - 1] - power[taus - 1]) - 2 * auto[taus]
-        normalised = d * taus / np.maximum(np.cumsum(d), 1e-12)
-        below = np.nonzero(normalised[lo - 1:] < threshold)[0]
-        if not len(below):
+        d = power[:, size - 1 - taus] + (power[:, size - 1:size] - power[:, taus - 1]) - 2 * auto[:, taus]
+        normalised = d * taus / np.maximum(np.cumsum(d, axis=1), 1e-12)
+        below = normalised[:, lo - 1:] < threshold
+        voiced = np.flatnonzero(below.any(axis=1))
+        if not len(voiced):
             continue
-        k = below[0] + lo - 1
-        while k + 1 < len(normalised) and normalised[k + 1] < normalised[k]:
-            k += 1
-        if 0 < k < len(normalised) - 1:
-            y0, y1, y2 = normalised[k - 1:k + 2]
-            shift = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2) if (y0 - 2 * y1 + y2) else 0.0
-        else:
-            shift = 0.0
-        f0[n] = sr / (k + 1 + shift)
+        curve = normalised[voiced]
+        k = np.argmax(below[voiced], axis=1) + lo - 1
+        # From the first dip under the threshold, down to the bottom of that dip.
+        line = np.arange(len(voiced))
+        while True:
+            going = (k + 1 < curve.shape[1])
+            going[going] &= curve[line[going], k[going] + 1] < curve[line[going], k[going]]
+            if not going.any():
+                break
+            k = k + going
+        inner = (k > 0) & (k < curve.shape[1] - 1)
+        y0, y1, y2 = (curve[line, np.clip(k + j, 0, curve.shape[1] - 1)] for j in (-1, 0, 1))
+        bend = y0 - 2 * y1 + y2
+        shift = np.where(inner & (bend != 0), 0.5 * (y0 - y2) / np.where(bend != 0, bend, 1.0), 0.0)
+        f0[rows[voiced]] = sr / (k + 1 + shift)
     return (starts + size / 2) / sr, f0, energy
 
 
@@ -215,7 +255,7 @@ def pitch_accents(utterance, *, min_gap=0.3, semitones=1.5):
         stress = utterance.stress or ()
         found = [(0.5 * (s + e), 0.7) for (p, s, e), mark in zip(utterance, stress, strict=False) if mark == 1]
         return _spaced(found, min_gap)
-    times, f0, energy = pitch_track(utterance.audio, utterance.sr)
+    times, f0, energy = pitch_track(utterance.audio, utterance.sr, floor_db=20)
     loud = energy >= energy.max() * 10 ** (-20 / 20) if energy.size and energy.max() > 0 else np.zeros(0, bool)
     voiced = np.isfinite(f0) & loud
     if voiced.sum() < 5:

@@ -31,8 +31,16 @@ __all__ = ["Summary", "synthesize", "frames", "say", "sync", "render_timings", "
 
 log = logging.getLogger("imagehead")
 
-RENDER_WORKERS = min(2, os.cpu_count() or 1)
-"""Threads rendering frames by default: two, as the encoder runs beside them (or one on one core)."""
+RENDER_WORKERS = 1
+"""Threads rendering frames by default: one, beside the thread that writes them out and the encoder's.
+
+Measured on 2 cores (tools/bench.py): a second render thread spends the time
+it would save waiting for the GIL (NumPy's many small steps hold it), and
+takes CPU from the encoder, which already uses most of a core and a half."""
+
+RENDER_AHEAD = 4
+"""Frames each render thread keeps ready: while the encoder's pipe blocks the writer (a frame is ten times
+the pipe's buffer), the next frames are being made."""
 
 AUDIO_MISMATCH_S = 0.1
 """Largest difference (seconds) allowed between a timing file's end and its audio's."""
@@ -68,7 +76,8 @@ def render_track(track, output, *, utterance, face, renderer, progress=None, sin
     sink : SinkType, optional
         Default: the one registered for the output's suffix.
     workers : int, optional
-        Threads rendering frames (default :data:`RENDER_WORKERS`); the
+        Threads rendering frames (default :data:`RENDER_WORKERS`), each
+        :data:`RENDER_AHEAD` frames ahead of the one being written; the
         frames are the same whatever the count. While the encoder takes a
         frame, the threads render the next ones.
 
@@ -88,7 +97,8 @@ def render_track(track, output, *, utterance, face, renderer, progress=None, sin
                 progress(n, n)
             return n
         workers = RENDER_WORKERS if workers is None else workers
-        items = renderer.frames(track, workers=workers) if sink_type.consumes == "pixels" else renderer.vertices(track)
+        items = (renderer.frames(track, workers=workers, ahead=RENDER_AHEAD * max(1, workers))
+                 if sink_type.consumes == "pixels" else renderer.vertices(track))
         for index, item in enumerate(items):
             out.write(item)
             if progress is not None:
@@ -222,7 +232,7 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
 
     For live sinks (a virtual camera, a network stream): the first frame
     comes as soon as the trajectory is known, and each next one as the
-    caller asks for it (with `workers` threads, a few are rendered ahead).
+    caller asks for it (a render thread keeps :data:`RENDER_AHEAD` ready).
     The frames are those :func:`synthesize` writes, byte for byte.
 
     Parameters
@@ -251,8 +261,9 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
     renderer = FrameRenderer(face, model, size=(width, height), kernel=kernel or "tps")
     track, _ = _alive(track, utterance, renderer, still=still, seed=seed, head_motion=head_motion)
     with threadpool_limits(1, user_api="blas"):
-        yield from zip(track.times.tolist(), renderer.frames(track, workers=RENDER_WORKERS if workers is None
-                                                              else workers), strict=True)
+        workers = RENDER_WORKERS if workers is None else workers
+        yield from zip(track.times.tolist(), renderer.frames(track, workers=workers,
+                                                             ahead=RENDER_AHEAD * max(1, workers)), strict=True)
 
 
 def _motion_phones(motion):

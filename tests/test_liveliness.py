@@ -144,6 +144,20 @@ def test_pitch_of_a_voiced_tone_is_found(f0):
     assert np.nanmedian(found) == pytest.approx(f0, rel=0.02)
 
 
+@settings(max_examples=25, deadline=None)
+@given(f0=st.floats(80.0, 350.0), quiet=st.floats(0.001, 0.5), cut=st.floats(0.2, 0.8))
+def test_a_pitch_floor_leaves_the_loud_windows_as_they_were(f0, quiet, cut):
+    # A tone, loud then quiet: the floor drops the quiet windows' pitch and nothing else.
+    sr = 16000
+    t = np.arange(int(0.6 * sr)) / sr
+    tone = np.sin(2 * np.pi * f0 * t) * np.where(t < cut * t[-1], 1.0, quiet)
+    times, found, energy = pitch_track(tone, sr)
+    times_f, floored, energy_f = pitch_track(tone, sr, floor_db=20)
+    assert np.array_equal(times, times_f) and np.allclose(energy, energy_f)
+    loud = energy >= energy.max() * 0.1
+    assert np.allclose(found[loud], floored[loud], equal_nan=True)
+    assert np.isnan(floored[~loud]).all()
+
 def test_the_track_file_carries_head_pose_and_eye_openness(tmp_path):
     out = tmp_path / "t.json"
     imagehead.say("Hello there, how are you today?", out, seed=1)

@@ -1,9 +1,12 @@
 """Rendering at the encoder's speed (issue 18): parallel frames, held frames reused, frames as a stream."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import imagehead
+from imagehead.liveliness import liveliness
 from imagehead.render import FrameRenderer
 from imagehead.visemes.images import read_image
 
@@ -58,3 +61,22 @@ def test_the_stream_yields_the_frames_the_file_sink_writes(tmp_path, held):
     assert np.allclose(times, np.arange(len(written)) / 25.0)
     for (_, frame), path in zip(streamed, written, strict=True):
         assert np.array_equal(frame, np.round(read_image(path) * 255).astype(np.uint8))
+
+
+def test_a_pause_with_a_moving_head_makes_its_face_layer_once(held):
+    u, _ = held
+    v = imagehead.load_visemes()
+    model = imagehead.shape_model(v)
+    track = imagehead.animate(u, v, model=model, rules=imagehead.TargetRules(breath=0.0))
+    track = dataclasses.replace(track, life=liveliness(u, track.times))
+    inside = [k for k, t in enumerate(track.times) if 0.9 < t < 1.5]
+    sequential = FrameRenderer(v, model)
+    frames = [f.copy() for f in sequential.frames(track, workers=1, ahead=0)]
+    # The head goes on moving through the pause, so no frame is the one before it ...
+    assert sequential.reused == 0 and not any(np.array_equal(frames[k], frames[k - 1]) for k in inside[1:])
+    # ... but its mouth is drawn once.
+    assert sequential.reused_layers >= len(inside) - 1
+    # Which thread draws the mouth first does not change a byte.
+    for workers, ahead in ((1, 4), (2, 4), (3, 9)):
+        threaded = FrameRenderer(v, model).frames(track, workers=workers, ahead=ahead)
+        assert all(np.array_equal(a, b) for a, b in zip(frames, threaded, strict=True))

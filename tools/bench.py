@@ -4,8 +4,10 @@
 
 Measures, on the bundled sample face:
 
-- the floor: two ``cv2.remap`` calls plus one blend, at 512 and 1024;
-- per-frame synthesis (warps + morph) over a ~10 s sentence, at 512 and 1024;
+- a reference: two full-frame ``cv2.remap`` calls plus one blend, at 512 and
+  1024 (not a floor: a frame remaps only the face's region);
+- per-frame synthesis (warps + morph) over a ~10 s sentence, at 512 and 1024,
+  still and lively (blinks, head motion, brows), on one thread;
 - how far the fast warp field is from the exact dense field (px);
 - the same frames with scikit-image's PiecewiseAffineTransform and with
   OpenCV's ThinPlateSplineShapeTransformer.warpImage on the same landmarks;
@@ -20,7 +22,10 @@ Measures, on the bundled sample face:
 """
 
 import argparse
+import dataclasses
 import json
+import os
+import resource
 import subprocess
 import sys
 import time
@@ -35,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import imagehead  # noqa: E402
+from imagehead.liveliness import liveliness  # noqa: E402
 from imagehead.render.frames import FrameRenderer, blend_weight  # noqa: E402
 from imagehead.warp import FastField, RBFWarp, Window, dense_maps  # noqa: E402
 
@@ -63,10 +69,13 @@ def floor_ms(size, repeat=50):
     return 1000 * timed(run, repeat)
 
 
-def synthesis_ms(track, visemes, size, frames):
+def synthesis_ms(track, visemes, size, frames, utterance=None):
+    """Milliseconds a frame on one thread; with `utterance`, of the lively track (blinks, head, brows)."""
     renderer = FrameRenderer(visemes, track.model, size=(size, size))
     for label in visemes.labels:
         renderer.image(label)
+    if utterance is not None:
+        track = dataclasses.replace(track, life=liveliness(utterance, track.times, blinks=renderer.blinks))
     picks = np.linspace(0, len(track) - 1, frames).astype(int)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -182,15 +191,28 @@ def thirty_seconds(out):
 
 
 def whole_render_s(timings, audio, output, size, workers):
-    code = ("import time, warnings; start = time.perf_counter(); import imagehead; warnings.simplefilter('ignore');"
+    """Seconds a whole render process takes (start-up included), and its CPU seconds (the encoder's too)."""
+    code = ("import warnings; import imagehead; warnings.simplefilter('ignore');"
             f"imagehead.render_timings({str(timings)!r}, {str(output)!r}, audio={str(audio)!r}, size={size},"
-            f" workers={workers}); print(time.perf_counter() - start)")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
-    return float(done.stdout.split()[-1])
+            f" workers={workers})")
+    cpu = _children_cpu()
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    return time.perf_counter() - start, _children_cpu() - cpu
+
+
+def _children_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def encode_floor(timings, audio, size, out):
-    """Seconds to encode the render's own frames (in memory) and mux its audio, the sink's settings."""
+    """Encode the render's own frames (in memory) and mux its audio with the sink's settings.
+
+    Returns the seconds it took, the encoder's CPU seconds (ffmpeg's threads
+    together), the frame count, and the frames per second of synthesis alone
+    (two threads, the trajectory included).
+    """
     from imagehead.render.sinks import VideoSink
     from imagehead.speech import load_audio
 
@@ -199,11 +221,12 @@ def encode_floor(timings, audio, size, out):
     frames = [frame for _, frame in imagehead.frames(utterance, size=size, workers=2)]
     synthesis = time.perf_counter() - start
     sound, sr = load_audio(audio)
+    cpu = _children_cpu()
     start = time.perf_counter()
     with VideoSink(out / f"bench_floor_{size}.mp4", size, size, 25.0, len(frames), audio=sound, sr=sr) as sink:
         for frame in frames:
             sink.write(frame)
-    return time.perf_counter() - start, len(frames), len(frames) / synthesis
+    return time.perf_counter() - start, _children_cpu() - cpu, len(frames), len(frames) / synthesis
 
 
 def first_frame_ms(utterance):
@@ -243,9 +266,12 @@ def main():
         for size in (512, 1024):
             floor = floor_ms(size)
             synthesis = synthesis_ms(track, visemes, size, frames=60 if size == 512 else 30)
+            lively = synthesis_ms(track, visemes, size, frames=60 if size == 512 else 30, utterance=utterance)
             results[f"floor_ms_{size}"], results[f"synthesis_ms_{size}"] = floor, synthesis
-            print(f"{size}x{size}: floor (2 remaps + blend) {floor:.2f} ms, synthesis {synthesis:.2f} ms a frame "
-                  f"= {synthesis / floor:.2f}x the floor, {1000 / synthesis:.0f} frames/s")
+            results[f"lively_synthesis_ms_{size}"] = lively
+            print(f"{size}x{size}: two full-frame remaps and a blend (a reference, not a floor: frames remap only "
+                  f"the face) {floor:.2f} ms; synthesis on one thread {synthesis:.2f} ms a still frame "
+                  f"({1000 / synthesis:.0f} frames/s), {lively:.2f} ms a lively one ({1000 / lively:.0f} frames/s)")
         accuracy = field_accuracy(track, visemes)
         results["field_accuracy_512"] = accuracy
         print("fast field vs exact at 512 over {warps} warps: mean {mean_px:.3f} px, per-warp max: median "
@@ -274,21 +300,30 @@ def main():
         print(f"peak memory, {duration:.0f} s utterance: {rss_long:.0f} MB = {rss_long / rss:.2f}x the 10 s run")
     # Last: holding a render's frames in memory raises this process's peak RSS, which a child
     # started after it inherits in its own ru_maxrss (Linux), so the memory runs come first.
-    utterance30, timings, audio = thirty_seconds(args.out)
+    _, timings, audio = thirty_seconds(args.out)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for size in (512, 1024):
-            floor_s, n, fps = encode_floor(timings, audio, size, args.out)
+            floor_s, encoder_cpu, n, fps = encode_floor(timings, audio, size, args.out)
             results[f"encode_floor_s_{size}"], results[f"synthesis_fps_2threads_{size}"] = floor_s, fps
-            print(f"{size}x{size}: synthesis alone with 2 threads (trajectory included) {fps:.0f} frames/s")
+            results[f"encoder_cpu_s_{size}"] = encoder_cpu
+            print(f"{size}x{size}: synthesis alone with 2 threads (trajectory included) {fps:.0f} frames/s; the "
+                  f"encoder alone takes {encoder_cpu:.2f} CPU-s in {floor_s:.2f} s "
+                  f"({encoder_cpu / floor_s:.1f} of {os.cpu_count()} cores)")
             for workers in (1, 2):
-                whole = whole_render_s(timings, audio, args.out / f"bench_30s_{size}_{workers}.mp4", size, workers)
+                whole, cpu = whole_render_s(timings, audio, args.out / f"bench_30s_{size}_{workers}.mp4", size,
+                                            workers)
                 results[f"whole_render_s_{size}_workers{workers}"] = whole
-                print(f"{size}x{size}, {n} frames: whole render ({workers} thread(s)) {whole:.2f} s, encode-only floor "
-                      f"{floor_s:.2f} s: {whole / floor_s:.2f}x the floor")
-        first = min(first_frame_ms(utterance30) for _ in range(3))
-        results["first_frame_ms"] = first
-        print(f"time to the first frame of imagehead.frames (phones known, 30 s utterance): {first:.0f} ms")
+                results[f"whole_render_cpu_s_{size}_workers{workers}"] = cpu
+                print(f"{size}x{size}, {n} frames: whole render ({workers} thread(s)) {whole:.2f} s ({cpu:.2f} CPU-s), "
+                      f"encode-only floor {floor_s:.2f} s: {whole / floor_s:.2f}x the floor")
+        # With its audio, as a user has it: the liveliness reads its pitch (no audio: from the stress marks).
+        spoken = imagehead.utterance_from_timings(timings, audio=audio)
+        first = min(first_frame_ms(spoken) for _ in range(3))
+        short = min(first_frame_ms(utterance) for _ in range(3))
+        results["first_frame_ms"], results["first_frame_ms_10s"] = first, short
+        print(f"time to the first frame of imagehead.frames (phones and audio known): {first:.0f} ms for the 30 s "
+              f"utterance, {short:.0f} ms for the {utterance.duration:.0f} s sentence")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n")
 

@@ -22,6 +22,7 @@ Two deliberate refinements of eq. 6.2, both measured on the sample face:
   exactly.
 """
 
+import threading
 import warnings
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -61,11 +62,7 @@ def blend_weight(params, first, second):
     return float(np.clip((np.asarray(params) - first) @ step / length2, 0.0, 1.0))
 
 
-_MERGE_PX = 0.25
-"""Landmarks closer than this (output px) are one warp centre (see :func:`_distinct`)."""
-
-
-def _distinct(centres, values, tolerance=_MERGE_PX):
+def _distinct(centres, values, tolerance=0.25):
     """Merge centres closer than `tolerance` px (a closure labelled on one pixel): one centre, the values' mean.
 
     A smooth warp cannot send one point two ways; the closed lips' two
@@ -143,6 +140,12 @@ def _clip_box(lo, hi, origin, size):
     return (int(max(lo[0], x0)), int(max(lo[1], y0)), int(min(hi[0], x0 + size[0])), int(min(hi[1], y0 + size[1])))
 
 
+def _same_mix(mix, other):
+    """Whether two frames blend the same images, with weights within half a grey level."""
+    return ([label for label, _ in mix] == [label for label, _ in other]
+            and all(abs(a - b) < _INVISIBLE for (_, a), (_, b) in zip(mix, other, strict=True)))
+
+
 class FoldWarning(UserWarning):
     """A warp folds the image over itself: the frame may show a tear."""
 
@@ -203,29 +206,23 @@ class FrameRenderer:
         landmarks are scaled once, so every warp runs at the output size.
     kernel : str
         RBF kernel (see :data:`imagehead.warp.KERNELS`).
-    step : int, optional
+    step : int
         Coarse-grid spacing of the fast warp field, in output pixels.
-        Default: :data:`~imagehead.warp.DEFAULT_STEP` (8), or twice
-        `fine_step` where that is less.
-    fine_step : int, optional
-        Its spacing around the lips. Default: 4, or half the smallest
-        distance between two of the warps' landmarks in any viseme where that
-        is less (at least 1): the field is made exact at the landmarks by
-        changing the samples around each, which needs two landmarks to be
-        two samples apart (a small face, or a small output). 4: the lip mesh
-        carries the lips, and the smooth warp, without the inner-lip points,
-        bends no harder there than a 4 px grid follows (measured: the same
-        worst field error, 0.40 px, over what frames show as with 2 px, at two
-        thirds of the frame time).
+    fine_step : int
+        Its spacing around the lips. 4: the lip mesh carries the lips, and the
+        smooth warp, without the inner-lip points, bends no harder there than
+        a 4 px grid follows (measured: the same worst field error, 0.40 px,
+        over what frames show as with 2 px, at two thirds of the frame time).
     check_folds : bool
         Record in :attr:`folds` every frame whose warp folds the image;
         :meth:`fold_warning` summarises them.
     """
 
-    def __init__(self, visemes, model, *, size=None, kernel="tps", step=None, fine_step=None, check_folds=True):
+    def __init__(self, visemes, model, *, size=None, kernel="tps", step=DEFAULT_STEP, fine_step=4, check_folds=True):
         self.width, self.height = size or (visemes.width, visemes.height)
         self.scale = np.array([self.width / visemes.width, self.height / visemes.height])
-        self.kernel, self.check_folds = kernel, check_folds
+        self.kernel, self.step, self.fine_step, self.check_folds = kernel, step, fine_step, check_folds
+        self.feather = 4 * step
         lips = np.array([g in ("outer_lip", "inner_lip") for g in visemes.groups])
         # The eyelids move only in a blink, which is drawn on the base (see liveliness): not the speech warps'.
         self._moving = ~visemes.fixed & (np.array(visemes.groups) != "eyelid")
@@ -245,6 +242,7 @@ class FrameRenderer:
         self._visemes = visemes
         self._images = {}
         self.folds = []  # (frame, labels, smallest Jacobian) of every warp that folds
+        self._layers, self._layers_lock = {}, threading.Lock()  # face layers kept for the frames after them
         # The layers (see .layers): the base, the face region, the lip mesh and the interior.
         self.base = visemes.rest
         groups = np.array(visemes.groups)
@@ -270,23 +268,7 @@ class FrameRenderer:
             self.interior = MouthInterior(visemes.names, self.geometries, self.image, self.mesh)
             names = list(visemes.names)
             self._corners = (names.index("inner_corner_l"), names.index("inner_corner_r"))
-        if fine_step is None:
-            fine_step = int(np.clip(np.floor(self._closest_centres() / 2), 1, 4))
-        self.fine_step = int(fine_step)
-        self.step = int(step) if step is not None else min(DEFAULT_STEP, 2 * self.fine_step)
-        self.feather = 4 * self.step
         self._brow_field = self._unit_brow_field()
-
-    def _closest_centres(self):
-        """Return the smallest distance (output px) between two of the warps' distinct landmarks in any viseme."""
-        closest = np.inf
-        for geometry in self.geometries.values():
-            points = geometry[self._centres]
-            d = np.hypot(*(points[:, None] - points[None]).transpose(2, 0, 1))
-            # Closed lips labelled on one pixel are one centre (see _distinct).
-            d = d[np.triu(d >= _MERGE_PX, 1)]
-            closest = min(closest, float(d.min()) if d.size else np.inf)
-        return closest
 
     def regions(self, geometry):
         """Return boxes (x0, y0, x1, y1) around what moves and around the lips, with margins.
@@ -477,10 +459,37 @@ class FrameRenderer:
 
     def frame(self, track, index):
         """Render frame `index` of `track`: the face layer (its images warped and blended) over the base."""
+        return self._frame(track, index, index)
+
+    def _frame(self, track, index, source, keep=False):
+        """Frame `index` with the face layer of frame `source` (the same mouth); `keep` it for the frames after."""
+        face, weights, box = self._face_layer(track, source, keep)
+        life = getattr(track, "life", None)
+        if life is not None and not life.still_at(index):
+            return self.living_frame(life, index, face, weights, box)
+        x0, y0, x1, y1 = box
+        out = self.image(self.base).copy()
+        # The face layer over the base: cv2.blendLinear weighs per pixel, in C.
+        out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
+        return out
+
+    def _face_layer(self, track, index, keep=False):
+        """Return frame `index`'s face layer: its pixels and weights over its box, ``(face, weights, box)``.
+
+        A layer kept (`keep`) serves the frames after it whose mouth is the
+        same (:meth:`layer_sources`); it is the same, byte for byte, as the
+        one they would make, so which thread makes it first does not matter.
+        """
+        key = (id(track), index)
+        with self._layers_lock:
+            layer = self._layers.get(key)
+        if layer is not None:
+            return layer
         geometry = self.frame_geometry(track, index)
         mix = self.frame_mix(track, index)
-        weights, (x0, y0, x1, y1) = self.region(geometry)
-        crops, folded = self.warp_images([label for label, _ in mix], geometry, frame=index, box=(x0, y0, x1, y1))
+        weights, box = self.region(geometry)
+        x0, y0, x1, y1 = box
+        crops, folded = self.warp_images([label for label, _ in mix], geometry, frame=index, box=box)
         if len(mix) == 2:
             alpha = mix[1][1]
             # A warp that folds shows as a smudge where the image tears; when the
@@ -497,13 +506,14 @@ class FrameRenderer:
             face = mix[0][1] * crops[0] + mix[1][1] * crops[1]
         if self.interior is not None:
             self.interior.draw(face, geometry, mix, origin=(x0, y0))
-        life = getattr(track, "life", None)
-        if life is not None and not life.still_at(index):
-            return self.living_frame(life, index, face, weights, (x0, y0, x1, y1))
-        out = self.image(self.base).copy()
-        # The face layer over the base: cv2.blendLinear weighs per pixel, in C.
-        out[y0:y1, x0:x1] = cv2.blendLinear(face, out[y0:y1, x0:x1], weights, 1.0 - weights)
-        return out
+        layer = (face, weights, (int(x0), int(y0), int(x1), int(y1)))
+        if keep:
+            with self._layers_lock:
+                # Only the latest few are wanted: frames are asked for in order, a few ahead.
+                while len(self._layers) >= 8:
+                    self._layers.pop(next(iter(self._layers)))
+                self._layers[key] = layer
+        return layer
 
     # --- liveliness: the base image moved by the head, its lids and brows --------------------------------------
 
@@ -696,25 +706,46 @@ class FrameRenderer:
 
         "No landmark moved" is within :data:`HOLD_PX`, and the images' weights
         within half a grey level: a difference that 8-bit pixels cannot show.
-        One pass: each frame's mix and geometry are computed once, the
-        geometry a block of frames at a time.
 
         Returns
         -------
         (n_frames,) bool ndarray
         """
-        held = np.zeros(len(track), dtype=bool)
-        before, last = None, None
+        return np.array([held for held, _ in self._reuse(track)], dtype=bool)
+
+    def layer_sources(self, track):
+        """Return, for each frame, the frame whose face layer it shows: itself, or an earlier one with the same mouth.
+
+        The same mouth is the same images, weighed within half a grey level,
+        and no landmark more than :data:`HOLD_PX` from that earlier frame's:
+        in a pause the face layer is made once while the head and the lids go
+        on moving (:meth:`held_frames` covers a frame that is all the same).
+
+        Returns
+        -------
+        (n_frames,) int ndarray
+        """
+        return np.array([source for _, source in self._reuse(track)], dtype=int)
+
+    def _reuse(self, track):
+        """Yield, frame by frame, whether it is held (:meth:`held_frames`) and its face layer's source frame.
+
+        A block of frames at a time, as they are asked for: the first frame
+        of a long utterance waits for no pass over the rest.
+        """
+        before, last = None, None  # the frame before's mix and geometry
+        source, first_mix, first_geometry = 0, None, None  # the current face layer's frame
         for frames in track.blocks():
             geometry = track.geometry(frames) * self.scale
             for offset, index in enumerate(range(frames.start, frames.stop)):
-                mix = self.frame_mix(track, index)
-                if before is not None and [label for label, _ in mix] == [label for label, _ in before]:
-                    close = all(abs(a - b) < _INVISIBLE for (_, a), (_, b) in zip(mix, before, strict=True))
-                    held[index] = close and np.abs(geometry[offset] - last).max() < HOLD_PX and self._same_life(
-                        track.life, index)
-                before, last = mix, geometry[offset]
-        return held
+                mix, here = self.frame_mix(track, index), geometry[offset]
+                held = (before is not None and _same_mix(mix, before) and np.abs(here - last).max() < HOLD_PX
+                        and self._same_life(track.life, index))
+                if not (first_mix is not None and _same_mix(mix, first_mix)
+                        and np.abs(here - first_geometry).max() < HOLD_PX):
+                    source, first_mix, first_geometry = index, mix, here
+                before, last = mix, here
+                yield held, source
 
     @staticmethod
     def _same_life(life, index):
@@ -731,38 +762,52 @@ class FrameRenderer:
         ----------
         track : Track
         workers : int
-            Threads rendering frames at once. OpenCV's remap and blend
-            release the GIL, so two threads use two cores; the frames are
-            the same, byte for byte, whatever the count.
+            Threads rendering frames at once, besides the caller's. The frames
+            are the same, byte for byte, whatever the count.
         ahead : int, optional
-            Frames rendered ahead of the one being yielded (default
-            ``2 * workers``): the memory bound of the parallel path.
+            Frames rendered ahead of the one being yielded: the memory bound
+            of the threaded path. 0 renders each frame in the caller's
+            thread when it asks (one worker only); default 0 for one worker,
+            ``2 * workers`` for more. One worker with frames ahead renders
+            while the caller writes the last frame out (an encoder's pipe
+            blocks it, and releases the GIL, for a large share of a frame's
+            time); more workers mostly wait on each other for the GIL.
 
-        A frame drawn exactly as the one before it (:meth:`held_frames`: a
-        held pause) is that frame again, not rendered twice; the count is in
-        :attr:`reused`.
+        A frame whose mouth is that of the one before it shows the same face
+        layer, made once (:meth:`layer_sources`; the count is in
+        :attr:`reused_layers`). A frame drawn exactly as the one before it
+        (:meth:`held_frames`: a held pause) is that frame again, not rendered
+        twice; the count is in :attr:`reused`.
         """
-        self.reused = 0
+        self.reused = self.reused_layers = 0
         n = len(track)
-        held = self.held_frames(track)
-        if workers <= 1:
+        plan = self._reuse(track)
+
+        def render(index, source):
+            return self._frame(track, index, source, keep=True)
+
+        if ahead is None:
+            ahead = 0 if workers <= 1 else 2 * workers
+        if ahead <= 0:
             previous = None
-            for index in range(n):
-                if held[index]:
+            for index, (held, source) in enumerate(plan):
+                self.reused_layers += source != index
+                if held:
                     self.reused += 1
                 else:
-                    previous = self.frame(track, index)
+                    previous = render(index, source)
                 yield previous
         else:
-            ahead = ahead or 2 * workers
-            with ThreadPoolExecutor(max_workers=workers) as pool:
+            with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
                 pending = deque()
                 submitted = 0
                 previous = None
                 for index in range(n):
                     # The first frame alone, so it comes as soon as it can; then the look-ahead.
                     while submitted < n and len(pending) < (1 if index == 0 else ahead):
-                        pending.append(None if held[submitted] else pool.submit(self.frame, track, submitted))
+                        held, source = next(plan)
+                        self.reused_layers += source != submitted
+                        pending.append(None if held else pool.submit(render, submitted, source))
                         submitted += 1
                     job = pending.popleft()
                     if job is None:
@@ -770,8 +815,11 @@ class FrameRenderer:
                     else:
                         previous = job.result()
                     yield previous
-        # Folds are recorded as the threads finish: sorted, the warning is the same whatever the order.
-        self.folds.sort(key=lambda fold: fold[0])
+        with self._layers_lock:
+            self._layers.clear()
+        # Folds are recorded as the threads finish (a face layer two threads both made, twice): one per
+        # frame, sorted, the count and the warning are the same whatever the order.
+        self.folds[:] = sorted({fold[0]: fold for fold in self.folds}.values(), key=lambda fold: fold[0])
         warning = self.fold_warning()
         if warning is not None:
             warnings.warn(warning, stacklevel=2)

@@ -124,12 +124,24 @@ class _Grid:
         reaches two samples around each point (as far as the bicubic kernel
         does), is in the samples themselves (so the upsampled field, the
         fold check and :meth:`at` all see it), and costs no work per pixel.
-        Points whose residual is below `tolerance` px are left alone.
+        Points whose residual is below `tolerance` px are left alone, and so
+        is a point within two samples of one with a larger residual: the
+        samples between two such points cannot make both exact without
+        bending the field sharply between them (a small face, or a small
+        output); the point keeps the upsampling's residual, a fraction of a
+        sample's spacing.
         """
         ky, kx, c = self.samples.shape
         weights = self.weights(points)
         residual = displacement - weights @ self.samples.reshape(ky * kx, c).astype(np.float64)
-        needed = np.abs(residual).max(axis=1) > tolerance
+        size = np.abs(residual).max(axis=1)
+        needed = np.zeros(len(points), dtype=bool)
+        reach = 2.0 * np.array([self.width / kx, self.height / ky])
+        for k in np.argsort(-size, kind="stable"):
+            if size[k] <= tolerance:
+                break
+            near = (np.abs(points[needed] - points[k]) < reach).all(axis=1)
+            needed[k] = not near.any()
         if not needed.any():
             return
         weights, residual = weights[needed], residual[needed]
