@@ -100,6 +100,8 @@ def test_the_glb_loads_with_the_captured_visemes(head, captured):
     # Every speech viseme of the 2D set (the blink is not a viseme: see test_blink_target_...).
     assert face.labels == tuple(label for label in visemes.labels if label != "blink")
     assert face.rest == "rest" and face.colours is not None
+    # The clips show a blink: the head shuts its eyes by its own blink target, apart from the visemes.
+    assert "blink" in visemes.labels and face.blink is not None and np.abs(face.blink).max() > 0
     # Filled as the 2D set is: no f or v in the clips, labiodental is the bilabial.
     assert np.array_equal(face.geometry("labiodental"), face.geometry("bilabial"))
     assert "labiodental (from bilabial)" in captured[1].output and "3D head" in captured[1].output

@@ -250,7 +250,7 @@ def _anchors(width, height):
 
 
 def build_visemes(videos, output, *, texts=None, timings=None, track=None, progress=None, force=False, mesh=None,
-                  mesh_blink=False):
+                  mesh_blink=True):
     """Build a viseme set of the person in `videos`; see the module's notes.
 
     Parameters
@@ -279,9 +279,9 @@ def build_visemes(videos, output, *, texts=None, timings=None, track=None, progr
         None, writes it when the tracker gives them (the default tracker does).
     mesh_blink : bool
         Give ``face.glb`` a ``blink`` target too (the rest with the blink
-        frame's eyelids), when a blink was captured. Off by default: a mesh
-        loader that takes viseme targets only
-        (:func:`~imagehead.mesh.load_mesh_visemes`) refuses a head with one.
+        frame's eyelids), when a blink was captured: the head's renderer
+        shuts its eyes by it as a lively track blinks
+        (:attr:`MeshVisemes.blink <imagehead.mesh.MeshVisemes>`).
 
     Returns
     -------

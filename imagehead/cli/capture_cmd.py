@@ -22,9 +22,9 @@ from ._common import quiet, report, reports_errors
 @click.option("--mesh/--no-mesh", default=True, show_default=True,
               help="Also write DIR/face.glb, the person's 3D head with their own visemes as morph targets "
               "(for say --mesh).")
-@click.option("--mesh-blink", is_flag=True,
-              help="Give DIR/face.glb a blink morph target too, when the videos show a blink (off: mesh "
-              "loaders that take viseme targets only refuse it).")
+@click.option("--mesh-blink/--no-mesh-blink", default=True, show_default=True,
+              help="Give DIR/face.glb a blink morph target too (its eyelids shut), when the videos show a blink: "
+              "say --mesh then blinks with it.")
 @reports_errors
 def capture(videos, texts, timings, output, force, mesh, mesh_blink):
     """Make a viseme set of the person in VIDEO... (one --text or --timings per video).
