@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 import imagehead  # noqa: E402
 from imagehead.liveliness import liveliness  # noqa: E402
-from imagehead.render.frames import FrameRenderer, blend_weight  # noqa: E402
+from imagehead.render.frames import FrameRenderer, _distinct, blend_weight  # noqa: E402
 from imagehead.warp import FastField, RBFWarp, Window, dense_maps  # noqa: E402
 
 TEN_SECONDS = ("The quick brown fox jumps over the lazy dog, and then the five boxing wizards jump quickly. "
@@ -100,7 +100,12 @@ def used_warps(track, renderer, every=3):
 
 
 def field_accuracy(track, visemes, every=3):
-    """The fast field against the exact one (same window) over the warps a render makes."""
+    """The fast field against the exact one (same window) over the warps a render makes.
+
+    The smooth warps as the renderer makes them: on its centres (no inner
+    lips or teeth, which the lip mesh and the interior carry; coincident
+    points merged), at its grid steps.
+    """
     renderer = FrameRenderer(visemes, track.model)
     maxima, means, landmark, window_shift = [], [], [], []
     for geometry, labels, _ in used_warps(track, renderer, every):
@@ -108,16 +113,19 @@ def field_accuracy(track, visemes, every=3):
             source = renderer.geometries[label]
             if np.array_equal(source, geometry):
                 continue
-            warp = RBFWarp.from_estimate(geometry, source)
+            centres, values = _distinct(geometry[renderer._centres], source[renderer._centres][None])
+            warp = RBFWarp.from_estimate(centres, values[0])
             moving, lips = renderer.regions(geometry)
             window = Window(moving, renderer.feather, renderer.width, renderer.height)
-            fast = FastField(warp, renderer.width, renderer.height, window=window, fine_region=lips,
-                             exact_at=geometry)
+            fast = FastField(warp, renderer.width, renderer.height, step=renderer.step, window=window,
+                             fine_region=lips, fine_step=renderer.fine_step, exact_at=centres)
             exact = dense_maps(warp, renderer.width, renderer.height, window=window)
             error = np.hypot(*(fast.maps() - exact).transpose(2, 0, 1))
             maxima.append(error.max())
             means.append(error.mean())
-            landmark.append(np.abs(fast.at(geometry) - source).max())
+            # Exact at the landmarks the window leaves whole (the field is the window's share beyond).
+            whole = window(centres) == 1.0
+            landmark.append(np.abs(fast.at(centres[whole]) - values[0][whole]).max() if whole.any() else 0.0)
             unwindowed = dense_maps(warp, renderer.width, renderer.height)
             window_shift.append(np.hypot(*(unwindowed - exact).transpose(2, 0, 1)).max())
     maxima = np.array(maxima)
