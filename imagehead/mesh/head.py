@@ -462,7 +462,7 @@ def viseme_actuations():
         "alveolar": {**none, "jaw": 0.08, "risorius": 0.02},
         "postalveolar": {**none, "jaw": 0.08, "orbicularis": 0.03, "pucker": 0.05},
         "velar": {**none, "jaw": 0.14},
-        "rounded": {**none, "jaw": 0.07, "orbicularis": 0.07, "pucker": 0.08},
+        "rounded": {**none, "jaw": 0.1, "orbicularis": 0.3, "pucker": 0.2},
         "spread": {**none, "jaw": 0.05, "zygomatic": 0.05, "risorius": 0.04},
         "open": {**none, "jaw": 0.3, "depressor": 0.02, "levator": 0.035},
     }
