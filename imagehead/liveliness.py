@@ -183,10 +183,9 @@ def pitch_track(audio, sr, *, hop=0.01, window=0.04, fmin=70.0, fmax=400.0, thre
     size, step = int(round(window * sr)), int(round(hop * sr))
     lo, hi = int(sr / fmax), min(int(sr / fmin), size - 1)
     starts = np.arange(0, max(len(x) - size, 0) + 1, step)
-    f0, energy = np.full(len(starts), np.nan), np.zeros(len(starts))
+    f0 = np.full(len(starts), np.nan)
     if len(x) < size:  # one window, shorter than a window: its energy, no pitch
-        energy[0] = np.sqrt(np.mean(x ** 2)) if len(x) else 0.0
-        return (starts + size / 2) / sr, f0, energy
+        return (starts + size / 2) / sr, f0, np.array([np.sqrt(np.mean(x ** 2)) if len(x) else 0.0])
     # scipy's FFT, imported here (50 ms, only when there is audio): four times numpy's on these
     # windows, and its threads share a block's windows out over the cores.
     import scipy.fft

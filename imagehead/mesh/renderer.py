@@ -161,10 +161,10 @@ def _surface(face):
         return np.broadcast_to(np.asarray(DEFAULT_MATERIAL, dtype=np.float64), (n, 2)), None, None
     table = np.array([MATERIALS.get(name, DEFAULT_MATERIAL) for name in names])
     corners = face.faces.ravel()
-    count = np.maximum(np.bincount(corners, minlength=n), 1)
-    materials = np.column_stack([np.bincount(corners, np.repeat(table[parts, k], 3), minlength=n) / count
-                                 for k in range(2)])
-    materials[np.bincount(corners, minlength=n) == 0] = DEFAULT_MATERIAL
+    count = np.bincount(corners, minlength=n)
+    materials = np.column_stack([np.bincount(corners, np.repeat(table[parts, k], 3), minlength=n)
+                                 / np.maximum(count, 1) for k in range(2)])
+    materials[count == 0] = DEFAULT_MATERIAL
     group = np.array([names.index(_SMOOTH_WITH.get(name, name)) if _SMOOTH_WITH.get(name, name) in names
                       else k for k, name in enumerate(names)])
     return materials, group[parts], np.isin(np.array(names)[parts], _OUTER)
