@@ -5,6 +5,7 @@ mesh) yields frames, and the sink registered for the output's suffix takes
 them (see :mod:`imagehead.render.sinks`).
 """
 
+import contextlib
 import dataclasses
 import logging
 import os
@@ -12,6 +13,7 @@ import time
 import warnings
 from pathlib import Path
 
+import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -48,6 +50,28 @@ AUDIO_MISMATCH_S = 0.1
 MOTION_AUDIO_MISMATCH_S = 0.5
 """Largest difference (seconds) allowed between a capture's length and its audio's (a video's streams often
 differ by a few frames)."""
+
+
+@contextlib.contextmanager
+def _render_threads():
+    """Hold BLAS and OpenCV to the calling thread while frames are made; restore OpenCV's count after.
+
+    The cores are already taken: by the render thread and by the encoder (or
+    whatever the caller sends frames to). The warps' small matrix products
+    gain nothing from BLAS threads, whose spinning steals the cores (measured:
+    10.8 ms a frame at 512x512 with them, 6.6 ms without); OpenCV's own
+    threads split each remap between cores the encoder needs, and the
+    hand-off costs more than it saves (measured on 2 cores, tools/bench.py:
+    a 30 s render spent about 1 CPU second more with them, for no less wall
+    time). The frames are the same bytes either way.
+    """
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        with threadpool_limits(1, user_api="blas"):
+            yield
+    finally:
+        cv2.setNumThreads(threads)
 
 
 def _face_inputs(visemes, mesh):
@@ -211,10 +235,7 @@ def _alive(track, utterance, renderer, *, still, seed, head_motion):
 def _render(track, output, utterance, face, renderer, sink, progress, started, *, engine, n_phones, notes,
             workers=None):
     """Run the render loop with one fold warning at the end, and summarise it."""
-    # The warps' small matrix products gain nothing from BLAS threads, whose
-    # spinning steals the cores OpenCV's remap runs on (measured: 10.8 ms a
-    # frame at 512x512 with them, 6.6 ms without).
-    with threadpool_limits(1, user_api="blas"), warnings.catch_warnings():
+    with _render_threads(), warnings.catch_warnings():
         warnings.simplefilter("ignore", FoldWarning)  # summarised below, once
         n = render_track(track, output, utterance=utterance, face=face, renderer=renderer, progress=progress,
                          sink=sink, workers=workers)
@@ -251,8 +272,9 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
 
     Notes
     -----
-    BLAS is held to one thread while the generator runs (as during any
-    render); close it (or exhaust it) to lift that.
+    BLAS and OpenCV are held to one thread while the generator runs (as
+    during any render: the caller's sink needs the other cores); close it
+    (or exhaust it) to lift that.
     """
     face = visemes if hasattr(visemes, "points") else load_visemes(visemes)
     width, height = resolve_size(size, face.width, face.height)
@@ -260,7 +282,7 @@ def frames(utterance, *, visemes=None, engine="dominance", fps=25.0, size=None, 
     track = animate(utterance, face, engine=engine, fps=fps, model=model, rules=rules, **engine_options)
     renderer = FrameRenderer(face, model, size=(width, height), kernel=kernel or "tps")
     track, _ = _alive(track, utterance, renderer, still=still, seed=seed, head_motion=head_motion)
-    with threadpool_limits(1, user_api="blas"):
+    with _render_threads():
         workers = RENDER_WORKERS if workers is None else workers
         yield from zip(track.times.tolist(), renderer.frames(track, workers=workers,
                                                              ahead=RENDER_AHEAD * max(1, workers)), strict=True)

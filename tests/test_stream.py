@@ -1,13 +1,19 @@
 """Rendering at the encoder's speed (issue 18): parallel frames, held frames reused, frames as a stream."""
 
 import dataclasses
+import os
+import sys
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 import imagehead
+from imagehead.capture.video import read_video_frames
 from imagehead.liveliness import liveliness
 from imagehead.render import FrameRenderer
+from imagehead.render.sinks import ENCODER_NICE, VideoSink
 from imagehead.visemes.images import read_image
 
 TIMINGS = ("0 2000000 sil\n2000000 2800000 b\n2800000 5000000 aa\n5000000 5600000 m\n5600000 7000000 uw\n"
@@ -80,3 +86,36 @@ def test_a_pause_with_a_moving_head_makes_its_face_layer_once(held):
     for workers, ahead in ((1, 4), (2, 4), (3, 9)):
         threaded = FrameRenderer(v, model).frames(track, workers=workers, ahead=ahead)
         assert all(np.array_equal(a, b) for a, b in zip(frames, threaded, strict=True))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="nice levels per thread are Linux's")
+def test_the_encoder_runs_below_the_render_and_the_render_keeps_its_priority(tmp_path):
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    with VideoSink(tmp_path / "n.mp4", 64, 64, 25.0, 2) as sink:
+        sink.write(np.zeros((64, 64, 3), np.uint8))
+        children = [p for p in Path("/proc").glob("[0-9]*") if _parent(p) == os.getpid()]
+        encoders = [p for p in children if "ffmpeg" in (p / "comm").read_text()]
+        assert len(encoders) == 1
+        # Every thread of the encoder: field 19 of /proc/PID/task/TID/stat is the nice level.
+        levels = {int((t / "stat").read_text().rsplit(")", 1)[1].split()[16]) for t in (encoders[0] / "task").iterdir()}
+        sink.write(np.zeros((64, 64, 3), np.uint8))
+    assert levels == {min(ours + ENCODER_NICE, 19)}
+    assert os.getpriority(os.PRIO_PROCESS, 0) == ours
+    assert len(read_video_frames(tmp_path / "n.mp4")) == 2
+
+
+def _parent(proc):
+    try:
+        return int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def test_a_render_holds_opencv_to_one_thread_and_gives_its_threads_back(held):
+    u, _ = held
+    before = cv2.getNumThreads()
+    stream = imagehead.frames(u)
+    next(stream)
+    during = cv2.getNumThreads()
+    stream.close()
+    assert (during, cv2.getNumThreads()) == (1, before)

@@ -12,6 +12,8 @@ failure, Ctrl-C or SIGTERM leaves nothing behind.
 import contextlib
 import os
 import re
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -240,6 +242,48 @@ def _sequence_parts(text):
     return Path(text).parent, Path(text).name
 
 
+ENCODER_NICE = 10
+"""How much lower than the render the video encoder runs (Linux nice levels).
+
+The encoder keeps up with the frames on whatever the render thread leaves
+it; the render thread, which Python holds to one core, is what the whole
+render waits for. At equal priority the encoder's threads took a share of
+that core too (measured on 2 cores, tools/bench.py: a 30 s render at
+512x512 took 8.0 s at equal priority, 7.1 s with the encoder 10 levels
+lower; the file is the same bytes). 10 and not 19: on a machine busy with
+other work the encoder still gets its turn."""
+
+
+def _start_lowered(writer):
+    """Start imageio-ffmpeg's `writer` (its ffmpeg process) at :data:`ENCODER_NICE` below this process.
+
+    Linux keeps a nice level per thread and a child inherits its parent
+    thread's: a short-lived thread lowers its own priority and starts the
+    process, and the rest of this process keeps its own. Elsewhere (where
+    the level is the whole process's) the encoder starts at the same level.
+    """
+    if not sys.platform.startswith("linux"):
+        writer.send(None)
+        return
+    failure = []
+
+    def start():
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, min(os.getpriority(os.PRIO_PROCESS, 0) + ENCODER_NICE, 19))
+        except OSError:
+            pass  # a sandbox that forbids it: the encoder runs at our level
+        try:
+            writer.send(None)
+        except BaseException as exc:  # noqa: BLE001 - raised again in the caller's thread
+            failure.append(exc)
+
+    thread = threading.Thread(target=start, name="imagehead-encoder-start")
+    thread.start()
+    thread.join()
+    if failure:
+        raise failure[0]
+
+
 def _to_uint8(frame):
     if frame.dtype == np.uint8:
         return frame
@@ -301,7 +345,7 @@ class VideoSink:
             quality=None, macro_block_size=1, ffmpeg_log_level="error", output_params=params,
             audio_path=audio_path, audio_codec=audio_codec if audio_path else None,
         )
-        self._writer.send(None)
+        _start_lowered(self._writer)
         return self
 
     def write(self, frame):
