@@ -14,7 +14,7 @@ Measures, on the bundled sample face:
 - end to end (text to H.264 MP4) real-time factor for the 10 s sentence;
 - the encode-only floor (issue 18): a 30 s utterance rendered from its timings
   as a whole process (``imagehead.render_timings`` in a fresh interpreter,
-  with 1 and 2 render threads), against encoding that render's own frames
+  with 1 and 2 render threads, the fastest of --repeat runs), against encoding that render's own frames
   (already in memory) with the video sink's settings and its audio, at 512
   and 1024; frames per second of synthesis alone; the time to the first
   frame of ``imagehead.frames`` once the phones are known;
@@ -214,27 +214,32 @@ def _children_cpu():
     return usage.ru_utime + usage.ru_stime
 
 
-def encode_floor(timings, audio, size, out):
+def encode_floor(timings, audio, size, out, repeat=1):
     """Encode the render's own frames (in memory) and mux its audio with the sink's settings.
 
-    Returns the seconds it took, the encoder's CPU seconds (ffmpeg's threads
-    together), the frame count, and the frames per second of synthesis alone
-    (two threads, the trajectory included).
+    Returns the seconds it took and the encoder's CPU seconds (ffmpeg's
+    threads together), of the fastest of `repeat` runs, the frame count, and
+    the frames per second of synthesis alone (the render's default threads,
+    the trajectory included).
     """
     from imagehead.render.sinks import VideoSink
     from imagehead.speech import load_audio
 
     utterance = imagehead.utterance_from_timings(timings, audio=audio)
     start = time.perf_counter()
-    frames = [frame for _, frame in imagehead.frames(utterance, size=size, workers=2)]
+    frames = [frame for _, frame in imagehead.frames(utterance, size=size)]
     synthesis = time.perf_counter() - start
     sound, sr = load_audio(audio)
-    cpu = _children_cpu()
-    start = time.perf_counter()
-    with VideoSink(out / f"bench_floor_{size}.mp4", size, size, 25.0, len(frames), audio=sound, sr=sr) as sink:
-        for frame in frames:
-            sink.write(frame)
-    return time.perf_counter() - start, _children_cpu() - cpu, len(frames), len(frames) / synthesis
+    runs = []
+    for _ in range(repeat):
+        cpu = _children_cpu()
+        start = time.perf_counter()
+        with VideoSink(out / f"bench_floor_{size}.mp4", size, size, 25.0, len(frames), audio=sound, sr=sr) as sink:
+            for frame in frames:
+                sink.write(frame)
+        runs.append((time.perf_counter() - start, _children_cpu() - cpu))
+    seconds, encoder_cpu = min(runs)
+    return seconds, encoder_cpu, len(frames), len(frames) / synthesis
 
 
 def first_frame_ms(utterance):
@@ -264,6 +269,9 @@ def main():
     parser.add_argument("--quick", action="store_true", help="Skip the 2 min memory run and the baselines.")
     parser.add_argument("--json", type=Path, help="Also write the figures here.")
     parser.add_argument("--out", type=Path, default=Path("/tmp"), help="Where the benchmark videos go.")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="Runs of the encode-only floor and of each whole render; the fastest counts (a shared "
+                             "machine's speed swings by a third from one run to the next).")
     args = parser.parse_args()
     results = {}
     visemes = imagehead.load_visemes()
@@ -312,15 +320,15 @@ def main():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for size in (512, 1024):
-            floor_s, encoder_cpu, n, fps = encode_floor(timings, audio, size, args.out)
-            results[f"encode_floor_s_{size}"], results[f"synthesis_fps_2threads_{size}"] = floor_s, fps
+            floor_s, encoder_cpu, n, fps = encode_floor(timings, audio, size, args.out, repeat=args.repeat)
+            results[f"encode_floor_s_{size}"], results[f"synthesis_fps_{size}"] = floor_s, fps
             results[f"encoder_cpu_s_{size}"] = encoder_cpu
-            print(f"{size}x{size}: synthesis alone with 2 threads (trajectory included) {fps:.0f} frames/s; the "
+            print(f"{size}x{size}: synthesis alone (trajectory included) {fps:.0f} frames/s; the "
                   f"encoder alone takes {encoder_cpu:.2f} CPU-s in {floor_s:.2f} s "
                   f"({encoder_cpu / floor_s:.1f} of {os.cpu_count()} cores)")
             for workers in (1, 2):
-                whole, cpu = whole_render_s(timings, audio, args.out / f"bench_30s_{size}_{workers}.mp4", size,
-                                            workers)
+                whole, cpu = min(whole_render_s(timings, audio, args.out / f"bench_30s_{size}_{workers}.mp4", size,
+                                                workers) for _ in range(args.repeat))
                 results[f"whole_render_s_{size}_workers{workers}"] = whole
                 results[f"whole_render_cpu_s_{size}_workers{workers}"] = cpu
                 print(f"{size}x{size}, {n} frames: whole render ({workers} thread(s)) {whole:.2f} s ({cpu:.2f} CPU-s), "

@@ -110,11 +110,10 @@ class _Grid:
         # cv2.resize clamps at the rim: a clamped index takes its neighbour's weight too.
         ix = np.clip(fx.astype(int)[:, None] + np.arange(-1, 3), 0, kx - 1)
         iy = np.clip(fy.astype(int)[:, None] + np.arange(-1, 3), 0, ky - 1)
-        rows = np.repeat(np.arange(len(points)), 16)
-        columns = (iy[:, :, None] * kx + ix[:, None, :]).ravel()
-        out = np.zeros((len(points), ky * kx))
-        np.add.at(out, (rows, columns), (wy[:, :, None] * wx[:, None, :]).ravel())
-        return out
+        # Clamped indices repeat, so the weights are summed (bincount: np.add.at is ten times slower).
+        cells = (np.arange(len(points))[:, None, None] * (ky * kx) + iy[:, :, None] * kx + ix[:, None, :]).ravel()
+        out = np.bincount(cells, (wy[:, :, None] * wx[:, None, :]).ravel(), minlength=len(points) * ky * kx)
+        return out.reshape(len(points), ky * kx)
 
     def make_exact(self, points, displacement, tolerance=1e-3):
         """Change the samples as little as possible so the upsampled field has `displacement` at `points`.
