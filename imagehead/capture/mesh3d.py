@@ -64,7 +64,7 @@ from scipy import sparse
 
 from ..errors import InputError
 from .kalman import rts_smooth
-from .rigid import tukey_fit
+from .rigid import finite_pairs, tukey_fit, umeyama
 
 __all__ = ["FACE_HEIGHT", "N_SURFACE", "STABLE_VERTICES", "INNER_LIP", "OUTER_LIP", "face_mesh_triangles",
            "fit_similarity_3d", "stabilise_meshes", "head_frame", "mouth_weights", "eye_weights", "viseme_head"]
@@ -181,21 +181,6 @@ def _orient(faces):
     return faces
 
 
-def _umeyama_3d(src, dst, w):
-    """Weighted least-squares similarity taking src (k, 3) onto dst (k, 3): (scale, rotation, translation)."""
-    w = w / w.sum()
-    mu_s, mu_d = w @ src, w @ dst
-    a, b = src - mu_s, dst - mu_d
-    cov = (b * w[:, None]).T @ a
-    u, sing, vt = np.linalg.svd(cov)
-    d = np.ones(3)
-    d[2] = np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0  # a rotation, never a reflection
-    rotation = u @ np.diag(d) @ vt
-    var = float(w @ (a * a).sum(axis=1))
-    scale = float((sing * d).sum() / var) if var > 0 else 1.0
-    return scale, rotation, mu_d - scale * rotation @ mu_s
-
-
 def fit_similarity_3d(src, dst, *, robust=True):
     """Fit the 3D similarity taking `src` onto `dst` (thesis eq. 4.4, with a uniform scale).
 
@@ -222,14 +207,10 @@ def fit_similarity_3d(src, dst, *, robust=True):
     InputError
         With fewer than three usable point pairs.
     """
-    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
-    ok = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
-    src, dst = src[ok], dst[ok]
-    if len(src) < 3:
-        raise InputError(f"a 3D similarity needs at least three point pairs, got {len(src)}")
+    src, dst = finite_pairs(src, dst, 3, "a 3D similarity")
     if not robust or len(src) < 5:
-        return _umeyama_3d(src, dst, np.ones(len(src)))
-    return tukey_fit(src, dst, _umeyama_3d, lambda points, fit: _apply(fit, points), minimum=3)
+        return umeyama(src, dst, np.ones(len(src)))
+    return tukey_fit(src, dst, umeyama, lambda points, fit: _apply(fit, points), minimum=3)
 
 
 def stabilise_meshes(meshes, reference, *, fps=None):

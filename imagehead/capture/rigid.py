@@ -25,18 +25,44 @@ _IRLS_STEPS = 10
 _TUKEY_C = 4.685  # 95% efficiency at the normal distribution
 
 
-def _umeyama(src, dst, w):
-    """Weighted least-squares similarity taking src (k, 2) onto dst (k, 2)."""
+def umeyama(src, dst, w):
+    """Weighted least-squares similarity taking src (k, d) onto dst (k, d): ``(scale, rotation, translation)``.
+
+    Umeyama's closed form in any dimension; the rotation is proper
+    (determinant +1), never a reflection. ``dst ~ scale * rotation @ src + translation``.
+    """
     w = w / w.sum()
     mu_s, mu_d = w @ src, w @ dst
     a, b = src - mu_s, dst - mu_d
     cov = (b * w[:, None]).T @ a
     u, sing, vt = np.linalg.svd(cov)
-    d = np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0
-    rotation = u @ np.diag([1.0, d]) @ vt
+    d = np.ones(src.shape[1])
+    d[-1] = np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0
+    rotation = u @ np.diag(d) @ vt
     var = float(w @ (a * a).sum(axis=1))
-    scale = float((sing * [1.0, d]).sum() / var) if var > 0 else 1.0
-    t = mu_d - scale * rotation @ mu_s
+    scale = float((sing * d).sum() / var) if var > 0 else 1.0
+    return scale, rotation, mu_d - scale * rotation @ mu_s
+
+
+def finite_pairs(src, dst, minimum, what):
+    """Return the point pairs of `src` and `dst` with no NaN in either, as float arrays.
+
+    Raises
+    ------
+    InputError
+        With fewer than `minimum` such pairs (`what` names the fit).
+    """
+    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
+    ok = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
+    if ok.sum() < minimum:
+        count = {2: "two", 3: "three"}.get(minimum, str(minimum))
+        raise InputError(f"{what} needs at least {count} point pairs, got {int(ok.sum())}")
+    return src[ok], dst[ok]
+
+
+def _umeyama(src, dst, w):
+    """:func:`umeyama` in 2D, as ``(tx, ty, rotation, scale)``."""
+    scale, rotation, t = umeyama(src, dst, w)
     return float(t[0]), float(t[1]), float(np.arctan2(rotation[1, 0], rotation[0, 0])), scale
 
 
@@ -106,11 +132,7 @@ def fit_similarity(src, dst, *, robust=True):
     InputError
         With fewer than two usable point pairs.
     """
-    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
-    ok = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1)
-    src, dst = src[ok], dst[ok]
-    if len(src) < 2:
-        raise InputError("a similarity needs at least two point pairs")
+    src, dst = finite_pairs(src, dst, 2, "a similarity")
     if not robust or len(src) < 4:
         return _umeyama(src, dst, np.ones(len(src)))
     return tukey_fit(src, dst, _umeyama, apply_similarity, minimum=2)
