@@ -106,7 +106,7 @@ class _AffineWithin:
         # Pixel centres inside the box have weight 1 exactly.
         ix0, iy0 = max(int(np.ceil(bx0)), ox0), max(int(np.ceil(by0)), oy0)
         ix1, iy1 = max(min(int(np.floor(bx1)) + 1, ox1), ix0), max(min(int(np.floor(by1)) + 1, oy1), iy0)
-        self.inner = (ix0, iy0, ix1, iy1)
+        self.inner, self.outer = (ix0, iy0, ix1, iy1), (ox0, oy0, ox1, oy1)
         self.strips = []
         for x0, y0, x1, y1 in [(ox0, oy0, ox1, iy0), (ox0, iy1, ox1, oy1), (ox0, iy0, ix0, iy1),
                                (ix1, iy0, ox1, iy1)]:
@@ -117,20 +117,24 @@ class _AffineWithin:
 
     def __call__(self, image, inverse):
         """Return `image` moved by the affine map whose backward map (output to source) is `inverse`."""
-        out = image.copy()
+        # Every pixel of `out` is drawn once: the still rim copied, the window warped straight into place
+        # (a whole copy first, then the warps over it, cost two more passes over a frame).
+        out = np.empty_like(image)
         ix0, iy0, ix1, iy1 = self.inner
+        ox0, oy0, ox1, oy1 = self.outer
+        out[:oy0], out[oy1:] = image[:oy0], image[oy1:]
+        out[oy0:oy1, :ox0], out[oy0:oy1, ox1:] = image[oy0:oy1, :ox0], image[oy0:oy1, ox1:]
         if ix1 > ix0 and iy1 > iy0:
             local = inverse.copy()
             local[:, 2] = inverse[:, :2] @ [ix0, iy0] + inverse[:, 2]
-            out[iy0:iy1, ix0:ix1] = cv2.warpAffine(image, local, (ix1 - ix0, iy1 - iy0),
-                                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                                   borderMode=cv2.BORDER_REPLICATE)
+            cv2.warpAffine(image, local, (ix1 - ix0, iy1 - iy0), dst=out[iy0:iy1, ix0:ix1],
+                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
         (a, b, c), (d, e, f) = inverse.astype(np.float32)
         for (x0, y0, x1, y1), xs, ys, weight in self.strips:
             field = np.empty((*xs.shape, 2), np.float32)
             field[..., 0] = xs + weight * ((a - 1) * xs + b * ys + c)
             field[..., 1] = ys + weight * (d * xs + (e - 1) * ys + f)
-            out[y0:y1, x0:x1] = cv2.remap(image, field, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            cv2.remap(image, field, None, cv2.INTER_LINEAR, dst=out[y0:y1, x0:x1], borderMode=cv2.BORDER_REPLICATE)
         return out
 
 
