@@ -376,13 +376,14 @@ class FrameRenderer:
         height, width = fields[0].shape[:2]
         # Outside the window nothing moves: only the active area (within the box) is remapped.
         ax0, ay0, ax1, ay1 = max(x0, bx0), max(y0, by0), min(x0 + width, bx1), min(y0 + height, by1)
+        covered = (ax0, ay0, ax1, ay1) == (bx0, by0, bx1, by1)
         for k, field in zip(todo, fields, strict=True):
             image = self.image(labels[k])
-            warped = image[by0:by1, bx0:bx1].copy()
+            # The remap goes straight into place; only where it does not reach is the image copied.
+            warped = np.empty_like(image[by0:by1, bx0:bx1]) if covered else image[by0:by1, bx0:bx1].copy()
             if ax1 > ax0 and ay1 > ay0:
-                warped[ay0 - by0:ay1 - by0, ax0 - bx0:ax1 - bx0] = cv2.remap(
-                    image, field[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0], None, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
+                cv2.remap(image, field[ay0 - y0:ay1 - y0, ax0 - x0:ax1 - x0], None, cv2.INTER_LINEAR,
+                          dst=warped[ay0 - by0:ay1 - by0, ax0 - bx0:ax1 - bx0], borderMode=cv2.BORDER_REPLICATE)
             out[k] = warped
         return out, folded
 
